@@ -1,0 +1,327 @@
+//! Command-line arguments and what each subcommand prints.
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+
+use scanmap::convert::{ConvertParams, ConvertSummary, convert};
+use scanmap::kitti::{Sequence, SequenceOptions};
+use scanmap::mcap_io::{Compression, WriterParams, log_info};
+use scanmap::synth::{LidarParams, SynthParams, write_sequence};
+
+/// LiDAR logs into MCAP, and maps out of them.
+#[derive(Debug, Parser)]
+#[command(version, about)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Convert a KITTI odometry sequence folder into a ROS 2 MCAP log.
+    Convert(ConvertArgs),
+    /// Summarise an MCAP log: profile, time range, channels, compression.
+    Info(InfoArgs),
+    /// Generate a synthetic KITTI sequence with ground truth.
+    Synth(SynthArgs),
+    /// Run the whole job on built-in synthetic data and say where the results are.
+    Demo(DemoArgs),
+}
+
+#[derive(Debug, Args)]
+struct OutputFlags {
+    /// No progress bar and no summary (warnings and errors still print).
+    #[arg(long, short)]
+    quiet: bool,
+    /// Print the summary as JSON on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, Args)]
+struct LogFlags {
+    /// Chunk compression.
+    #[arg(long, value_enum, default_value_t = Compression::Zstd)]
+    compression: Compression,
+    /// Compression level (0: the codec's default, zstd 3).
+    #[arg(long, default_value_t = 0)]
+    compression_level: u32,
+    /// Target uncompressed chunk size in bytes (1 MiB to 64 MiB).
+    #[arg(long, default_value_t = WriterParams::default().chunk_size,
+          value_parser = clap::value_parser!(u64).range(1 << 20..=64 << 20))]
+    chunk_size: u64,
+}
+
+impl LogFlags {
+    fn writer_params(&self) -> WriterParams {
+        WriterParams {
+            compression: self.compression,
+            compression_level: self.compression_level,
+            chunk_size: self.chunk_size,
+        }
+    }
+}
+
+#[derive(Debug, Args)]
+struct ConvertArgs {
+    /// The sequence folder (`…/sequences/NN`, holding `velodyne/`).
+    sequence: PathBuf,
+    /// The MCAP log to write.
+    #[arg(long, short)]
+    output: PathBuf,
+    /// Poses file (default: SEQ/poses.txt, else <root>/poses/NN.txt).
+    #[arg(long)]
+    poses: Option<PathBuf>,
+    /// Time of frame 0, RFC 3339 (default: 1970-01-01T00:00:00Z, so output is deterministic).
+    #[arg(long)]
+    start_time: Option<String>,
+    #[command(flatten)]
+    log: LogFlags,
+    #[command(flatten)]
+    out: OutputFlags,
+}
+
+#[derive(Debug, Args)]
+struct InfoArgs {
+    /// The MCAP log.
+    file: PathBuf,
+    /// Print as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, Args)]
+struct SynthShape {
+    /// Number of scans.
+    #[arg(long, default_value_t = 30)]
+    scans: usize,
+    /// Random seed of the scene and the noise.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// LiDAR beams (64 like the HDL-64E).
+    #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u64).range(1..=512))]
+    beams: u64,
+    /// Rays per beam per turn.
+    #[arg(long, default_value_t = 2000, value_parser = clap::value_parser!(u64).range(1..=20000))]
+    azimuth_steps: u64,
+}
+
+impl SynthShape {
+    fn params(&self) -> SynthParams {
+        SynthParams {
+            scans: self.scans,
+            seed: self.seed,
+            lidar: LidarParams {
+                beams: self.beams as usize,
+                azimuth_steps: self.azimuth_steps as usize,
+                ..LidarParams::default()
+            },
+            ..SynthParams::default()
+        }
+    }
+}
+
+#[derive(Debug, Args)]
+struct SynthArgs {
+    /// Folder to write the sequence to (created if needed).
+    out_dir: PathBuf,
+    #[command(flatten)]
+    shape: SynthShape,
+    #[command(flatten)]
+    out: OutputFlags,
+}
+
+#[derive(Debug, Args)]
+struct DemoArgs {
+    /// Folder for everything the demo makes.
+    #[arg(long, default_value = "scanmap-demo")]
+    out: PathBuf,
+    #[command(flatten)]
+    shape: SynthShape,
+}
+
+/// Runs a parsed command line.
+pub fn run(cli: Cli) -> Result<ExitCode> {
+    match cli.command {
+        Command::Convert(args) => run_convert(args),
+        Command::Info(args) => run_info(args),
+        Command::Synth(args) => run_synth(args),
+        Command::Demo(args) => run_demo(args),
+    }
+}
+
+fn progress_bar(len: usize, quiet: bool, what: &str) -> ProgressBar {
+    if quiet || !std::io::stderr().is_terminal() {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::new(len as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} scans, {per_sec}, eta {eta}")
+            .expect("a valid template")
+            .progress_chars("=> "),
+    );
+    bar.set_message(what.to_string());
+    bar
+}
+
+fn warn_all(warnings: &[String]) {
+    for w in warnings {
+        eprintln!("warning: {w}");
+    }
+}
+
+fn parse_start_time(text: &str) -> Result<u64> {
+    let when = chrono::DateTime::parse_from_rfc3339(text).with_context(|| {
+        format!("--start-time {text:?} is not an RFC 3339 time such as 2011-09-30T12:00:00Z")
+    })?;
+    let nanos = when
+        .timestamp_nanos_opt()
+        .filter(|n| *n >= 0)
+        .with_context(|| format!("--start-time {text:?} must lie between 1970 and 2262"))?;
+    Ok(nanos as u64)
+}
+
+fn convert_sequence(args: &ConvertArgs) -> Result<ConvertSummary> {
+    let options = SequenceOptions {
+        poses: args.poses.clone(),
+    };
+    let seq = Sequence::open(&args.sequence, &options)
+        .with_context(|| format!("cannot read the sequence {}", args.sequence.display()))?;
+    warn_all(&seq.warnings);
+    let params = ConvertParams {
+        writer: args.log.writer_params(),
+        start_time_ns: match &args.start_time {
+            Some(text) => parse_start_time(text)?,
+            None => 0,
+        },
+    };
+    let bar = progress_bar(seq.scans.len(), args.out.quiet || args.out.json, "convert");
+    let summary = convert(&seq, &args.output, &params, &mut |done| {
+        bar.set_position(done as u64)
+    })
+    .with_context(|| {
+        format!(
+            "cannot convert {} to {}",
+            args.sequence.display(),
+            args.output.display()
+        )
+    })?;
+    bar.finish_and_clear();
+    Ok(summary)
+}
+
+fn print_convert_summary(summary: &ConvertSummary, out: &OutputFlags) -> Result<()> {
+    if out.json {
+        println!("{}", serde_json::to_string_pretty(summary)?);
+    } else if !out.quiet {
+        println!(
+            "wrote {}: {} scans, {} points, {:.1} MB in -> {:.1} MB out in {:.2} s ({:.0} MB/s)",
+            summary.output.display(),
+            summary.scans,
+            summary.points,
+            summary.input_bytes as f64 / 1e6,
+            summary.output_bytes as f64 / 1e6,
+            summary.seconds,
+            summary.mb_per_s
+        );
+    }
+    Ok(())
+}
+
+fn run_convert(args: ConvertArgs) -> Result<ExitCode> {
+    let summary = convert_sequence(&args)?;
+    print_convert_summary(&summary, &args.out)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+fn run_info(args: InfoArgs) -> Result<ExitCode> {
+    let file = std::fs::File::open(&args.file)
+        .with_context(|| format!("cannot open {}", args.file.display()))?;
+    // SAFETY: the map is read-only and lives only for this call; a file truncated underneath
+    // it would fault, as with any memory-mapped reader (the mcap CLI does the same).
+    let bytes = unsafe { memmap2::Mmap::map(&file) }
+        .with_context(|| format!("cannot map {}", args.file.display()))?;
+    let info = log_info(&bytes, &args.file)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&info)?);
+    } else {
+        print!("{info}");
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn synthesize(dir: &Path, shape: &SynthShape, quiet: bool) -> Result<scanmap::synth::SynthSummary> {
+    let params = shape.params();
+    let bar = progress_bar(params.scans, quiet, "synth");
+    let summary = write_sequence(dir, &params, &mut |done| bar.set_position(done as u64))
+        .with_context(|| format!("cannot write the synthetic sequence to {}", dir.display()))?;
+    bar.finish_and_clear();
+    Ok(summary)
+}
+
+fn run_synth(args: SynthArgs) -> Result<ExitCode> {
+    if args.shape.scans == 0 {
+        bail!("--scans must be at least 1");
+    }
+    let summary = synthesize(&args.out_dir, &args.shape, args.out.quiet || args.out.json)?;
+    if args.out.json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else if !args.out.quiet {
+        println!(
+            "wrote {}: {} scans, {} points, {} objects (ground truth in {}/truth)",
+            summary.dir.display(),
+            summary.scans,
+            summary.points,
+            summary.objects,
+            summary.dir.display()
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn run_demo(args: DemoArgs) -> Result<ExitCode> {
+    if args.shape.scans == 0 {
+        bail!("--scans must be at least 1");
+    }
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    let seq_dir = args.out.join("sequence");
+    let synth = synthesize(&seq_dir, &args.shape, false)?;
+    println!(
+        "1. generated {} scans ({} points) in {}",
+        synth.scans,
+        synth.points,
+        seq_dir.display()
+    );
+
+    let log = args.out.join("demo.mcap");
+    let convert_args = ConvertArgs {
+        sequence: seq_dir,
+        output: log.clone(),
+        poses: None,
+        start_time: None,
+        log: LogFlags {
+            compression: Compression::Zstd,
+            compression_level: 0,
+            chunk_size: WriterParams::default().chunk_size,
+        },
+        out: OutputFlags {
+            quiet: false,
+            json: false,
+        },
+    };
+    let summary = convert_sequence(&convert_args)?;
+    print!("2. ");
+    print_convert_summary(&summary, &convert_args.out)?;
+    println!(
+        "\nOpen it in Foxglove (File > Open local file), or with Rerun: rerun {}",
+        log.display()
+    );
+    println!("Inspect it: scanmap info {}", log.display());
+    Ok(ExitCode::SUCCESS)
+}

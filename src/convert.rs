@@ -1,0 +1,243 @@
+//! `scanmap convert`: a KITTI sequence into one ROS 2 MCAP log.
+//!
+//! Per scan, in this order and all at the scan's time: `/tf` (world → velodyne), `/kitti/pose`,
+//! then the cloud on `/kitti/velodyne_points`. `/tf_static` (velodyne → camera_0) comes once,
+//! first. A reader thread loads and encodes the next scans while the writer compresses.
+
+use std::path::{Path, PathBuf};
+use std::sync::mpsc;
+use std::time::Instant;
+
+use crate::error::{Error, Result};
+use crate::kitti::{self, ScanFile, Sequence};
+use crate::math::Isometry;
+use crate::mcap_io::{LogWriter, WriterParams};
+use crate::names::{
+    CAMERA_FRAME, CLOUD_TOPIC, LIDAR_FRAME, POSE_TOPIC, TF_STATIC_TOPIC, TF_TOPIC, WORLD_FRAME,
+};
+use crate::ros2::{
+    self, Header, PointCloud2, PointField, PoseStamped, TFMessage, Time, TransformStamped, datatype,
+};
+
+/// What `convert` does beyond the defaults.
+#[derive(Debug, Clone, Default)]
+pub struct ConvertParams {
+    /// Chunking and compression of the output.
+    pub writer: WriterParams,
+    /// Time of frame 0, in nanoseconds since the epoch. Default 0, so output is deterministic.
+    pub start_time_ns: u64,
+}
+
+/// What a conversion did.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ConvertSummary {
+    /// The log written.
+    pub output: PathBuf,
+    /// Scans converted.
+    pub scans: usize,
+    /// Points in all scans.
+    pub points: u64,
+    /// Bytes of scan data read.
+    pub input_bytes: u64,
+    /// Size of the log.
+    pub output_bytes: u64,
+    /// Wall time.
+    pub seconds: f64,
+    /// Scan data read per second, in MB (10⁶ bytes).
+    pub mb_per_s: f64,
+    /// What was missing from the sequence and replaced by a default.
+    pub warnings: Vec<String>,
+}
+
+/// One scan read and encoded, ready to write.
+struct EncodedScan {
+    frame: usize,
+    points: usize,
+    cloud_cdr: Vec<u8>,
+}
+
+/// The PointCloud2 fields of a KITTI point: x, y, z, intensity as float32.
+pub fn kitti_fields() -> Vec<PointField> {
+    ["x", "y", "z", "intensity"]
+        .iter()
+        .enumerate()
+        .map(|(i, name)| PointField {
+            name: name.to_string(),
+            offset: 4 * i as u32,
+            datatype: datatype::FLOAT32,
+            count: 1,
+        })
+        .collect()
+}
+
+/// A KITTI scan's bytes as a PointCloud2 in the LiDAR frame, CDR-encoded: the point data is the
+/// `.bin` file's bytes unchanged.
+pub fn encode_kitti_cloud(bytes: &[u8], stamp: Time) -> Result<Vec<u8>> {
+    let points = bytes.len() / kitti::POINT_BYTES;
+    let is_dense = kitti::scan_points(bytes).all(|p| p.iter().all(|v| v.is_finite()));
+    let cloud = PointCloud2 {
+        header: Header {
+            stamp,
+            frame_id: LIDAR_FRAME.into(),
+        },
+        height: 1,
+        width: points as u32,
+        fields: kitti_fields(),
+        is_bigendian: false,
+        point_step: kitti::POINT_BYTES as u32,
+        row_step: bytes.len() as u32,
+        data: bytes,
+        is_dense,
+    };
+    ros2::cdr::encode_with_capacity(&cloud, bytes.len() + 256)
+}
+
+fn read_and_encode(scan: &ScanFile, stamp: Time) -> Result<EncodedScan> {
+    let bytes = std::fs::read(&scan.path).map_err(|e| Error::io(&scan.path, e))?;
+    let points = kitti::check_scan(&bytes, &scan.path)?;
+    if bytes.len() > u32::MAX as usize {
+        return Err(Error::Dataset {
+            path: scan.path.clone(),
+            message: "scan is larger than a PointCloud2 can hold (4 GiB)".into(),
+        });
+    }
+    Ok(EncodedScan {
+        frame: scan.frame,
+        points,
+        cloud_cdr: encode_kitti_cloud(&bytes, stamp)?,
+    })
+}
+
+/// The log time of `frame`: start + its `times.txt` value, in nanoseconds.
+fn frame_time_ns(seq: &Sequence, start_ns: u64, frame: usize) -> u64 {
+    start_ns.saturating_add((seq.time_of(frame) * 1e9).round() as u64)
+}
+
+fn transform_stamped(
+    parent: &str,
+    child: &str,
+    stamp: Time,
+    parent_from_child: &Isometry,
+) -> TransformStamped {
+    TransformStamped {
+        header: Header {
+            stamp,
+            frame_id: parent.into(),
+        },
+        child_frame_id: child.into(),
+        transform: parent_from_child.into(),
+    }
+}
+
+/// Channel ids of the converter's topics.
+struct Channels {
+    cloud: u16,
+    tf: u16,
+    tf_static: u16,
+    pose: u16,
+}
+
+impl Channels {
+    fn add(log: &mut LogWriter) -> Result<Channels> {
+        Ok(Channels {
+            tf_static: log.add_channel::<TFMessage>(TF_STATIC_TOPIC)?,
+            tf: log.add_channel::<TFMessage>(TF_TOPIC)?,
+            pose: log.add_channel::<PoseStamped>(POSE_TOPIC)?,
+            cloud: log.add_channel::<PointCloud2>(CLOUD_TOPIC)?,
+        })
+    }
+}
+
+/// Converts `seq` to a ROS 2 MCAP log at `output`, calling `progress` with the number of
+/// scans written so far.
+pub fn convert(
+    seq: &Sequence,
+    output: &Path,
+    params: &ConvertParams,
+    progress: &mut dyn FnMut(usize),
+) -> Result<ConvertSummary> {
+    let started = Instant::now();
+    let mut log = LogWriter::create(output, &params.writer)?;
+    let channels = Channels::add(&mut log)?;
+    let start_ns = params.start_time_ns;
+
+    let first_ns = frame_time_ns(seq, start_ns, seq.scans[0].frame);
+    let lidar_from_cam0 = seq.cam0_from_lidar.inverse();
+    let tf_static = TFMessage {
+        transforms: vec![transform_stamped(
+            LIDAR_FRAME,
+            CAMERA_FRAME,
+            Time::from_nanos(first_ns),
+            &lidar_from_cam0,
+        )],
+    };
+    log.write_message(channels.tf_static, first_ns, &tf_static)?;
+
+    let (sender, receiver) = mpsc::sync_channel::<Result<EncodedScan>>(4);
+    let mut points = 0u64;
+    let mut input_bytes = 0u64;
+    std::thread::scope(|scope| -> Result<()> {
+        scope.spawn(move || {
+            for scan in &seq.scans {
+                let stamp = Time::from_nanos(frame_time_ns(seq, start_ns, scan.frame));
+                let encoded = read_and_encode(scan, stamp);
+                let failed = encoded.is_err();
+                if sender.send(encoded).is_err() || failed {
+                    break;
+                }
+            }
+        });
+        for (done, encoded) in receiver.iter().enumerate() {
+            let scan = encoded?;
+            write_scan(&mut log, &channels, seq, start_ns, &scan)?;
+            points += scan.points as u64;
+            input_bytes += (scan.points * kitti::POINT_BYTES) as u64;
+            progress(done + 1);
+        }
+        Ok(())
+    })?;
+
+    let output_bytes = log.finish()?;
+    let seconds = started.elapsed().as_secs_f64();
+    Ok(ConvertSummary {
+        output: output.to_path_buf(),
+        scans: seq.scans.len(),
+        points,
+        input_bytes,
+        output_bytes,
+        seconds,
+        mb_per_s: input_bytes as f64 / 1e6 / seconds.max(1e-9),
+        warnings: seq.warnings.clone(),
+    })
+}
+
+fn write_scan(
+    log: &mut LogWriter,
+    channels: &Channels,
+    seq: &Sequence,
+    start_ns: u64,
+    scan: &EncodedScan,
+) -> Result<()> {
+    let time_ns = frame_time_ns(seq, start_ns, scan.frame);
+    let stamp = Time::from_nanos(time_ns);
+    if let Some(world_from_lidar) = seq.world_from_lidar(scan.frame) {
+        let tf = TFMessage {
+            transforms: vec![transform_stamped(
+                WORLD_FRAME,
+                LIDAR_FRAME,
+                stamp,
+                &world_from_lidar,
+            )],
+        };
+        log.write_message(channels.tf, time_ns, &tf)?;
+        let pose = PoseStamped {
+            header: Header {
+                stamp,
+                frame_id: WORLD_FRAME.into(),
+            },
+            pose: (&world_from_lidar).into(),
+        };
+        log.write_message(channels.pose, time_ns, &pose)?;
+    }
+    log.write(channels.cloud, time_ns, &scan.cloud_cdr)
+}

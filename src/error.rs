@@ -1,0 +1,93 @@
+//! The library's one error type. Every variant carries what a user needs to find the fault:
+//! the file, and the line, byte offset, frame or topic.
+
+use std::path::PathBuf;
+
+/// Result with scanmap's [`Error`].
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// Everything that can go wrong reading a dataset or a log, or writing an output.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A file or folder could not be read or written.
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+
+    /// A text file (poses, times, calibration) has a malformed line.
+    #[error("{}:{line}: {message}", path.display())]
+    Parse {
+        path: PathBuf,
+        line: usize,
+        message: String,
+    },
+
+    /// A `.bin` scan's size is not a whole number of 16-byte points.
+    #[error(
+        "{}: size {len} bytes is not a multiple of 16 (x, y, z, reflectance as float32); \
+         the last whole point ends at byte offset {}",
+        path.display(), len - len % 16
+    )]
+    BinSize { path: PathBuf, len: u64 },
+
+    /// A scan's frame number has no line in a poses or times file.
+    #[error(
+        "{}: frame {frame} (from {}) is past the end of the file, which has {available} entries",
+        path.display(), scan.display()
+    )]
+    FrameOutOfRange {
+        path: PathBuf,
+        scan: PathBuf,
+        frame: usize,
+        available: usize,
+    },
+
+    /// A dataset folder is missing or holds no scans.
+    #[error("{}: {message}", path.display())]
+    Dataset { path: PathBuf, message: String },
+
+    /// An MCAP file could not be read or written.
+    #[error("{}: {source}", path.display())]
+    Mcap {
+        path: PathBuf,
+        #[source]
+        source: mcap::McapError,
+    },
+
+    /// An MCAP file is readable but not what the command needs.
+    #[error("{}: {message}", path.display())]
+    Log { path: PathBuf, message: String },
+
+    /// A CDR payload does not decode as its type.
+    #[error("cannot decode {type_name}: {message}")]
+    Decode { type_name: String, message: String },
+
+    /// A message could not be encoded.
+    #[error("cannot encode message: {message}")]
+    Encode { message: String },
+
+    /// A command-line value is out of range or malformed.
+    #[error("{name}: {message}")]
+    Argument { name: String, message: String },
+}
+
+impl Error {
+    /// An [`Error::Io`] for `path`.
+    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        Error::Io {
+            path: path.into(),
+            source,
+        }
+    }
+
+    /// An [`Error::Mcap`] for `path`.
+    pub fn mcap(path: impl Into<PathBuf>, source: mcap::McapError) -> Self {
+        Error::Mcap {
+            path: path.into(),
+            source,
+        }
+    }
+}

@@ -1,0 +1,29 @@
+//! scanmap: LiDAR logs into MCAP, and maps out of them.
+//!
+//! Convert a KITTI odometry sequence into a ROS 2 MCAP log that Foxglove, ROS 2 and Rerun open
+//! as it is:
+//!
+//! ```no_run
+//! use scanmap::{convert, kitti};
+//!
+//! let seq = kitti::Sequence::open("sequences/00".as_ref(), &Default::default())?;
+//! let summary = convert::convert(&seq, "00.mcap".as_ref(), &Default::default(), &mut |_| {})?;
+//! println!("{} scans, {:.1} MB/s", summary.scans, summary.mb_per_s);
+//! # Ok::<(), scanmap::Error>(())
+//! ```
+//!
+//! Pipeline stages are modules: [`kitti`] reads datasets, [`ros2`] encodes and decodes
+//! messages, [`mcap_io`] writes and inspects logs, [`synth`] makes test sequences with ground
+//! truth.
+
+pub mod convert;
+pub mod error;
+pub mod kitti;
+pub mod math;
+pub mod mcap_io;
+pub mod names;
+pub mod output;
+pub mod ros2;
+pub mod synth;
+
+pub use error::{Error, Result};

@@ -1,0 +1,186 @@
+//! `scanmap info`: what an MCAP log holds, read from its summary section.
+
+use std::collections::BTreeMap;
+use std::fmt;
+use std::path::Path;
+
+use crate::error::{Error, Result};
+
+/// One channel of a log.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ChannelInfo {
+    pub id: u16,
+    pub topic: String,
+    pub schema: String,
+    pub schema_encoding: String,
+    pub message_encoding: String,
+    pub messages: u64,
+    /// Messages per second over the log's time range.
+    pub rate_hz: f64,
+}
+
+/// Chunks of one compression.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct ChunkInfo {
+    pub chunks: u64,
+    pub compressed_bytes: u64,
+    pub uncompressed_bytes: u64,
+    /// Uncompressed / compressed.
+    pub ratio: f64,
+}
+
+/// A summary of a log, in the spirit of `mcap info`.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct LogInfo {
+    pub file_bytes: u64,
+    pub profile: String,
+    pub library: String,
+    pub messages: u64,
+    pub start_ns: u64,
+    pub end_ns: u64,
+    pub duration_s: f64,
+    pub channels: Vec<ChannelInfo>,
+    /// By compression name (`zstd`, `lz4`, `none`).
+    pub compression: BTreeMap<String, ChunkInfo>,
+}
+
+/// Summarises the MCAP log in `bytes` (`path` names it in errors).
+pub fn log_info(bytes: &[u8], path: &Path) -> Result<LogInfo> {
+    let fail = |e| Error::mcap(path, e);
+    let (profile, library) = match mcap::read::LinearReader::new(bytes).map_err(fail)?.next() {
+        Some(Ok(mcap::records::Record::Header(h))) => (h.profile, h.library),
+        Some(Err(e)) => return Err(fail(e)),
+        _ => {
+            return Err(Error::Log {
+                path: path.into(),
+                message: "the file does not start with an MCAP header record".into(),
+            });
+        }
+    };
+    let summary = mcap::Summary::read(bytes)
+        .map_err(fail)?
+        .ok_or_else(|| Error::Log {
+            path: path.into(),
+            message: "no summary section (the recording may have been cut short)".into(),
+        })?;
+    let stats = summary.stats.clone().unwrap_or_default();
+    let duration_s = stats
+        .message_end_time
+        .saturating_sub(stats.message_start_time) as f64
+        / 1e9;
+
+    let mut channels: Vec<ChannelInfo> = summary
+        .channels
+        .values()
+        .map(|c| {
+            let messages = stats
+                .channel_message_counts
+                .get(&c.id)
+                .copied()
+                .unwrap_or(0);
+            ChannelInfo {
+                id: c.id,
+                topic: c.topic.clone(),
+                schema: c
+                    .schema
+                    .as_ref()
+                    .map(|s| s.name.clone())
+                    .unwrap_or_default(),
+                schema_encoding: c
+                    .schema
+                    .as_ref()
+                    .map(|s| s.encoding.clone())
+                    .unwrap_or_default(),
+                message_encoding: c.message_encoding.clone(),
+                messages,
+                rate_hz: rate(messages, duration_s),
+            }
+        })
+        .collect();
+    channels.sort_by(|a, b| a.topic.cmp(&b.topic).then(a.id.cmp(&b.id)));
+
+    let mut compression: BTreeMap<String, ChunkInfo> = BTreeMap::new();
+    for chunk in &summary.chunk_indexes {
+        let name = if chunk.compression.is_empty() {
+            "none"
+        } else {
+            &chunk.compression
+        };
+        let entry = compression.entry(name.to_string()).or_default();
+        entry.chunks += 1;
+        entry.compressed_bytes += chunk.compressed_size;
+        entry.uncompressed_bytes += chunk.uncompressed_size;
+    }
+    for entry in compression.values_mut() {
+        entry.ratio = entry.uncompressed_bytes as f64 / entry.compressed_bytes.max(1) as f64;
+    }
+
+    Ok(LogInfo {
+        file_bytes: bytes.len() as u64,
+        profile,
+        library,
+        messages: stats.message_count,
+        start_ns: stats.message_start_time,
+        end_ns: stats.message_end_time,
+        duration_s,
+        channels,
+        compression,
+    })
+}
+
+/// Messages per second; a single message (or none) over no time has no rate.
+fn rate(messages: u64, duration_s: f64) -> f64 {
+    if messages < 2 || duration_s <= 0.0 {
+        0.0
+    } else {
+        (messages - 1) as f64 / duration_s
+    }
+}
+
+impl fmt::Display for LogInfo {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(f, "profile:   {}", self.profile)?;
+        writeln!(f, "library:   {}", self.library)?;
+        writeln!(f, "size:      {:.2} MB", self.file_bytes as f64 / 1e6)?;
+        writeln!(f, "messages:  {}", self.messages)?;
+        writeln!(
+            f,
+            "time:      {:.9} .. {:.9} s ({:.3} s)",
+            self.start_ns as f64 / 1e9,
+            self.end_ns as f64 / 1e9,
+            self.duration_s
+        )?;
+        writeln!(f, "channels:")?;
+        let width = self
+            .channels
+            .iter()
+            .map(|c| c.topic.len())
+            .max()
+            .unwrap_or(0);
+        for c in &self.channels {
+            writeln!(
+                f,
+                "  ({}) {:width$}  {:6} msgs  {:8.2} Hz  {} [{}/{}]",
+                c.id,
+                c.topic,
+                c.messages,
+                c.rate_hz,
+                c.schema,
+                c.schema_encoding,
+                c.message_encoding
+            )?;
+        }
+        writeln!(f, "chunks:")?;
+        for (name, c) in &self.compression {
+            writeln!(
+                f,
+                "  {name}: {} chunks, {:.2} MB -> {:.2} MB (ratio {:.2})",
+                c.chunks,
+                c.uncompressed_bytes as f64 / 1e6,
+                c.compressed_bytes as f64 / 1e6,
+                c.ratio
+            )?;
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,8 @@
+//! MCAP at the edges: a ROS 2 log writer that registers each schema and channel once, and the
+//! summary reader behind `scanmap info`.
+
+mod info;
+mod writer;
+
+pub use info::{ChannelInfo, ChunkInfo, LogInfo, log_info};
+pub use writer::{Compression, LogWriter, WriterParams};

@@ -1,0 +1,105 @@
+//! Outputs are written under a temporary name beside their destination and renamed into place
+//! when complete, so an interrupted run never leaves a half-written file under the real name.
+
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use crate::error::{Error, Result};
+
+/// A file being written; [`AtomicFile::commit`] puts it in place, dropping it removes it.
+#[derive(Debug)]
+pub struct AtomicFile {
+    temp: tempfile::NamedTempFile,
+    destination: PathBuf,
+}
+
+impl AtomicFile {
+    /// Starts writing `destination`. Fails if its folder does not exist.
+    pub fn create(destination: &Path) -> Result<AtomicFile> {
+        let parent = match destination.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        if !parent.is_dir() {
+            return Err(Error::Dataset {
+                path: destination.to_path_buf(),
+                message: format!("output folder {} does not exist", parent.display()),
+            });
+        }
+        let name = destination
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let temp = tempfile::Builder::new()
+            .prefix(&format!(".{name}."))
+            .suffix(".partial")
+            .tempfile_in(&parent)
+            .map_err(|e| Error::io(&parent, e))?;
+        Ok(AtomicFile {
+            temp,
+            destination: destination.to_path_buf(),
+        })
+    }
+
+    /// A buffered writer over the temporary file.
+    pub fn writer(&self) -> Result<BufWriter<File>> {
+        let file = self
+            .temp
+            .as_file()
+            .try_clone()
+            .map_err(|e| Error::io(self.temp.path(), e))?;
+        Ok(BufWriter::with_capacity(1 << 20, file))
+    }
+
+    /// Where the file will be once committed.
+    pub fn destination(&self) -> &Path {
+        &self.destination
+    }
+
+    /// Flushes the file to disk and renames it to its destination.
+    pub fn commit(self) -> Result<()> {
+        self.temp
+            .as_file()
+            .sync_all()
+            .map_err(|e| Error::io(self.temp.path(), e))?;
+        self.temp
+            .persist(&self.destination)
+            .map_err(|e| Error::io(&self.destination, e.error))?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::io::Write;
+
+    #[test]
+    fn nothing_appears_under_the_name_until_commit() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("x.mcap");
+        let file = AtomicFile::create(&out).unwrap();
+        file.writer().unwrap().write_all(b"hello").unwrap();
+        assert!(!out.exists());
+        file.commit().unwrap();
+        assert_eq!(std::fs::read(&out).unwrap(), b"hello");
+    }
+
+    #[test]
+    fn a_dropped_file_leaves_nothing_behind() {
+        let dir = tempfile::tempdir().unwrap();
+        drop(AtomicFile::create(&dir.path().join("x.mcap")).unwrap());
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+    }
+
+    #[test]
+    fn a_missing_output_folder_is_named() {
+        let err = AtomicFile::create(Path::new("/no/such/dir/x.mcap")).unwrap_err();
+        assert!(
+            err.to_string()
+                .contains("output folder /no/such/dir does not exist"),
+            "{err}"
+        );
+    }
+}

@@ -1,0 +1,222 @@
+//! The ROS 2 message types scanmap reads and writes, laid out field for field as their `.msg`
+//! definitions so that serde + CDR produce the bytes a ROS 2 node would.
+
+use serde::{Deserialize, Serialize};
+
+/// `builtin_interfaces/Time`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct Time {
+    pub sec: i32,
+    pub nanosec: u32,
+}
+
+impl Time {
+    /// The ROS time of `nanos` nanoseconds since the epoch (saturating past year 2038).
+    ///
+    /// ```
+    /// use scanmap::ros2::Time;
+    /// assert_eq!(Time::from_nanos(1_500_000_000), Time { sec: 1, nanosec: 500_000_000 });
+    /// ```
+    pub fn from_nanos(nanos: u64) -> Self {
+        let sec = (nanos / 1_000_000_000).min(i32::MAX as u64) as i32;
+        Time {
+            sec,
+            nanosec: (nanos % 1_000_000_000) as u32,
+        }
+    }
+
+    /// Nanoseconds since the epoch; negative times clamp to 0.
+    pub fn to_nanos(self) -> u64 {
+        if self.sec < 0 {
+            return 0;
+        }
+        self.sec as u64 * 1_000_000_000 + u64::from(self.nanosec)
+    }
+}
+
+/// `std_msgs/Header`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Header {
+    pub stamp: Time,
+    pub frame_id: String,
+}
+
+/// `sensor_msgs/PointField`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PointField {
+    pub name: String,
+    pub offset: u32,
+    pub datatype: u8,
+    pub count: u32,
+}
+
+/// `sensor_msgs/PointField` datatype constants.
+pub mod datatype {
+    pub const INT8: u8 = 1;
+    pub const UINT8: u8 = 2;
+    pub const INT16: u8 = 3;
+    pub const UINT16: u8 = 4;
+    pub const INT32: u8 = 5;
+    pub const UINT32: u8 = 6;
+    pub const FLOAT32: u8 = 7;
+    pub const FLOAT64: u8 = 8;
+
+    /// Size in bytes of one element of `datatype`, `None` for an unknown code.
+    pub fn size(datatype: u8) -> Option<usize> {
+        match datatype {
+            INT8 | UINT8 => Some(1),
+            INT16 | UINT16 => Some(2),
+            INT32 | UINT32 | FLOAT32 => Some(4),
+            FLOAT64 => Some(8),
+            _ => None,
+        }
+    }
+}
+
+/// `sensor_msgs/PointCloud2`; `data` borrows, so decoding a 2 MB cloud copies nothing.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PointCloud2<'a> {
+    pub header: Header,
+    pub height: u32,
+    pub width: u32,
+    pub fields: Vec<PointField>,
+    pub is_bigendian: bool,
+    pub point_step: u32,
+    pub row_step: u32,
+    #[serde(borrow, with = "serde_bytes")]
+    pub data: &'a [u8],
+    pub is_dense: bool,
+}
+
+/// `geometry_msgs/Vector3`.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Vector3 {
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+}
+
+/// `geometry_msgs/Point`.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Point {
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+}
+
+/// `geometry_msgs/Quaternion`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Quaternion {
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+    pub w: f64,
+}
+
+impl Default for Quaternion {
+    fn default() -> Self {
+        Quaternion {
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+            w: 1.0,
+        }
+    }
+}
+
+/// `geometry_msgs/Transform`.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Transform {
+    pub translation: Vector3,
+    pub rotation: Quaternion,
+}
+
+/// `geometry_msgs/TransformStamped`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct TransformStamped {
+    pub header: Header,
+    pub child_frame_id: String,
+    pub transform: Transform,
+}
+
+/// `tf2_msgs/TFMessage`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct TFMessage {
+    pub transforms: Vec<TransformStamped>,
+}
+
+/// `geometry_msgs/Pose`.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Pose {
+    pub position: Point,
+    pub orientation: Quaternion,
+}
+
+/// `geometry_msgs/PoseStamped`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct PoseStamped {
+    pub header: Header,
+    pub pose: Pose,
+}
+
+/// `nav_msgs/MapMetaData`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct MapMetaData {
+    pub map_load_time: Time,
+    pub resolution: f32,
+    pub width: u32,
+    pub height: u32,
+    pub origin: Pose,
+}
+
+/// `nav_msgs/OccupancyGrid`. `data` holds the `int8[]` cells: −1 unknown, 0 free … 100 occupied.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct OccupancyGrid {
+    pub header: Header,
+    pub info: MapMetaData,
+    #[serde(with = "int8_array")]
+    pub data: Vec<i8>,
+}
+
+/// `nav_msgs/Path`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Path {
+    pub header: Header,
+    pub poses: Vec<PoseStamped>,
+}
+
+/// A ROS 2 message type scanmap can put in MCAP: its name and its full schema text.
+pub trait RosMessage {
+    /// The ROS 2 type name, `pkg/msg/Type`.
+    const TYPE_NAME: &'static str;
+}
+
+impl RosMessage for PointCloud2<'_> {
+    const TYPE_NAME: &'static str = "sensor_msgs/msg/PointCloud2";
+}
+impl RosMessage for TFMessage {
+    const TYPE_NAME: &'static str = "tf2_msgs/msg/TFMessage";
+}
+impl RosMessage for PoseStamped {
+    const TYPE_NAME: &'static str = "geometry_msgs/msg/PoseStamped";
+}
+impl RosMessage for OccupancyGrid {
+    const TYPE_NAME: &'static str = "nav_msgs/msg/OccupancyGrid";
+}
+impl RosMessage for Path {
+    const TYPE_NAME: &'static str = "nav_msgs/msg/Path";
+}
+
+/// `int8[]` as one length-prefixed byte run, instead of serde's element-by-element sequence.
+mod int8_array {
+    use serde::{Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(cells: &[i8], serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.serialize_bytes(bytemuck::cast_slice(cells))
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Vec<i8>, D::Error> {
+        let bytes: &[u8] = serde_bytes::Deserialize::deserialize(deserializer)?;
+        Ok(bytemuck::cast_slice::<u8, i8>(bytes).to_vec())
+    }
+}

@@ -1,0 +1,302 @@
+//! A street scene of known geometry: a ground plane at z = 0, buildings and cars as yawed boxes
+//! standing on it, poles as vertical cylinders, laid along a gently curving road.
+
+use rand::{Rng, RngExt};
+
+use crate::math::{Point3, Vector3};
+
+/// What an object is; decides its size and reflectance.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Kind {
+    Building,
+    Car,
+    Pole,
+}
+
+/// A solid standing on the ground, from z = 0 to z = `height`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(tag = "shape", rename_all = "lowercase")]
+pub enum Shape {
+    /// A box with half extents along its own x and y axes, turned by `yaw` about z.
+    Box {
+        center: [f64; 2],
+        half_extents: [f64; 2],
+        yaw: f64,
+        height: f64,
+    },
+    /// A vertical cylinder.
+    Cylinder {
+        center: [f64; 2],
+        radius: f64,
+        height: f64,
+    },
+}
+
+/// One object of the scene. Ids start at 1; 0 labels the ground.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Object {
+    pub id: u32,
+    pub kind: Kind,
+    #[serde(flatten)]
+    pub shape: Shape,
+}
+
+/// The scene: objects over the ground plane z = 0.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Scene {
+    pub objects: Vec<Object>,
+}
+
+/// The road's centre line: lateral offset `y` at distance `x`, and its heading.
+pub fn road_centre(x: f64) -> (f64, f64) {
+    const AMPLITUDE: f64 = 4.0;
+    const WAVELENGTH: f64 = 240.0;
+    let k = std::f64::consts::TAU / WAVELENGTH;
+    let y = AMPLITUDE * (k * x).sin();
+    let slope = AMPLITUDE * k * (k * x).cos();
+    (y, slope.atan())
+}
+
+impl Object {
+    /// How far from `xy` the object reaches at most, for culling.
+    pub fn bounding_radius(&self) -> f64 {
+        match &self.shape {
+            Shape::Box { half_extents, .. } => half_extents[0].hypot(half_extents[1]),
+            Shape::Cylinder { radius, .. } => *radius,
+        }
+    }
+
+    /// The object's centre on the ground.
+    pub fn centre(&self) -> [f64; 2] {
+        match &self.shape {
+            Shape::Box { center, .. } | Shape::Cylinder { center, .. } => *center,
+        }
+    }
+
+    /// Distance along the ray `origin + t·dir` (|dir| = 1) to where it enters the object.
+    pub fn intersect(&self, origin: &Point3<f64>, dir: &Vector3<f64>) -> Option<f64> {
+        match &self.shape {
+            Shape::Box {
+                center,
+                half_extents,
+                yaw,
+                height,
+            } => {
+                let (s, c) = yaw.sin_cos();
+                let (ox, oy) = (origin.x - center[0], origin.y - center[1]);
+                let local_o = [c * ox + s * oy, -s * ox + c * oy, origin.z];
+                let local_d = [c * dir.x + s * dir.y, -s * dir.x + c * dir.y, dir.z];
+                let lo = [-half_extents[0], -half_extents[1], 0.0];
+                let hi = [half_extents[0], half_extents[1], *height];
+                slab_entry(&local_o, &local_d, &lo, &hi)
+            }
+            Shape::Cylinder {
+                center,
+                radius,
+                height,
+            } => {
+                let (ox, oy) = (origin.x - center[0], origin.y - center[1]);
+                let a = dir.x * dir.x + dir.y * dir.y;
+                if a < 1e-12 {
+                    return None;
+                }
+                let b = 2.0 * (ox * dir.x + oy * dir.y);
+                let c = ox * ox + oy * oy - radius * radius;
+                let disc = b * b - 4.0 * a * c;
+                if disc < 0.0 {
+                    return None;
+                }
+                let t = (-b - disc.sqrt()) / (2.0 * a);
+                let z = origin.z + t * dir.z;
+                (t > 0.0 && (0.0..=*height).contains(&z)).then_some(t)
+            }
+        }
+    }
+
+    /// Whether the ground point `(x, y)` lies inside the object's footprint.
+    pub fn footprint_contains(&self, x: f64, y: f64) -> bool {
+        match &self.shape {
+            Shape::Box {
+                center,
+                half_extents,
+                yaw,
+                ..
+            } => {
+                let (s, c) = yaw.sin_cos();
+                let (dx, dy) = (x - center[0], y - center[1]);
+                (c * dx + s * dy).abs() <= half_extents[0]
+                    && (-s * dx + c * dy).abs() <= half_extents[1]
+            }
+            Shape::Cylinder { center, radius, .. } => {
+                (x - center[0]).hypot(y - center[1]) <= *radius
+            }
+        }
+    }
+}
+
+/// Entry distance of a ray into an axis-aligned box, by the slab method.
+fn slab_entry(o: &[f64; 3], d: &[f64; 3], lo: &[f64; 3], hi: &[f64; 3]) -> Option<f64> {
+    let mut near = f64::NEG_INFINITY;
+    let mut far = f64::INFINITY;
+    for axis in 0..3 {
+        if d[axis].abs() < 1e-12 {
+            if o[axis] < lo[axis] || o[axis] > hi[axis] {
+                return None;
+            }
+            continue;
+        }
+        let t1 = (lo[axis] - o[axis]) / d[axis];
+        let t2 = (hi[axis] - o[axis]) / d[axis];
+        near = near.max(t1.min(t2));
+        far = far.min(t1.max(t2));
+    }
+    (near <= far && near > 0.0).then_some(near)
+}
+
+/// Lays out a scene along the road from `x_min` to `x_max`.
+pub fn street(rng: &mut impl Rng, x_min: f64, x_max: f64) -> Scene {
+    let mut objects = Vec::new();
+    let mut add = |kind, shape| {
+        let id = objects.len() as u32 + 1;
+        objects.push(Object { id, kind, shape });
+    };
+    for side in [-1.0f64, 1.0] {
+        // Buildings, 12 m or more from the centre line, with gaps between them.
+        let mut x = x_min;
+        while x < x_max {
+            let length = rng.random_range(8.0..16.0);
+            let depth = rng.random_range(6.0..10.0);
+            let setback = rng.random_range(12.0..15.0);
+            let (centre_y, heading) = road_centre(x + length / 2.0);
+            let lateral = side * (setback + depth / 2.0);
+            add(
+                Kind::Building,
+                Shape::Box {
+                    center: [
+                        x + length / 2.0 - lateral * heading.sin(),
+                        centre_y + lateral * heading.cos(),
+                    ],
+                    half_extents: [length / 2.0, depth / 2.0],
+                    yaw: heading + rng.random_range(-0.08..0.08),
+                    height: rng.random_range(5.0..14.0),
+                },
+            );
+            x += length + rng.random_range(3.0..10.0);
+        }
+        // Parked cars along the kerb.
+        let mut x = x_min;
+        while x < x_max {
+            if rng.random_range(0.0..1.0) < 0.6 {
+                let (centre_y, heading) = road_centre(x);
+                let lateral = side * rng.random_range(4.2..4.8);
+                add(
+                    Kind::Car,
+                    Shape::Box {
+                        center: [
+                            x - lateral * heading.sin(),
+                            centre_y + lateral * heading.cos(),
+                        ],
+                        half_extents: [2.2, 0.9],
+                        yaw: heading + rng.random_range(-0.05..0.05),
+                        height: rng.random_range(1.4..1.6),
+                    },
+                );
+            }
+            x += rng.random_range(7.0..14.0);
+        }
+        // Poles on the pavement.
+        let mut x = x_min + rng.random_range(0.0..20.0);
+        while x < x_max {
+            let (centre_y, heading) = road_centre(x);
+            let lateral = side * 7.0;
+            add(
+                Kind::Pole,
+                Shape::Cylinder {
+                    center: [
+                        x - lateral * heading.sin(),
+                        centre_y + lateral * heading.cos(),
+                    ],
+                    radius: rng.random_range(0.12..0.2),
+                    height: rng.random_range(5.0..8.0),
+                },
+            );
+            x += rng.random_range(18.0..30.0);
+        }
+    }
+    Scene { objects }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn unit(x: f64, y: f64, z: f64) -> Vector3<f64> {
+        Vector3::new(x, y, z).normalize()
+    }
+
+    #[test]
+    fn a_ray_enters_a_box_at_its_near_face() {
+        let object = Object {
+            id: 1,
+            kind: Kind::Car,
+            shape: Shape::Box {
+                center: [10.0, 0.0],
+                half_extents: [2.0, 1.0],
+                yaw: 0.0,
+                height: 1.5,
+            },
+        };
+        let t = object
+            .intersect(&Point3::new(0.0, 0.0, 1.0), &unit(1.0, 0.0, 0.0))
+            .unwrap();
+        assert!((t - 8.0).abs() < 1e-9, "{t}");
+        assert!(
+            object
+                .intersect(&Point3::new(0.0, 0.0, 2.0), &unit(1.0, 0.0, 0.0))
+                .is_none()
+        );
+    }
+
+    #[test]
+    fn a_turned_box_is_hit_where_its_rotated_face_is() {
+        let object = Object {
+            id: 1,
+            kind: Kind::Building,
+            shape: Shape::Box {
+                center: [10.0, 0.0],
+                half_extents: [2.0, 1.0],
+                yaw: std::f64::consts::FRAC_PI_2,
+                height: 3.0,
+            },
+        };
+        // Turned a quarter, the box is 2 m wide along x and 4 m along y.
+        let t = object
+            .intersect(&Point3::new(0.0, 0.0, 1.0), &unit(1.0, 0.0, 0.0))
+            .unwrap();
+        assert!((t - 9.0).abs() < 1e-9, "{t}");
+        assert!(object.footprint_contains(10.0, 1.9));
+        assert!(!object.footprint_contains(11.5, 0.0));
+    }
+
+    #[test]
+    fn a_ray_meets_a_pole_at_its_radius_and_passes_above_it() {
+        let pole = Object {
+            id: 1,
+            kind: Kind::Pole,
+            shape: Shape::Cylinder {
+                center: [5.0, 0.0],
+                radius: 0.5,
+                height: 4.0,
+            },
+        };
+        let t = pole
+            .intersect(&Point3::new(0.0, 0.0, 1.0), &unit(1.0, 0.0, 0.0))
+            .unwrap();
+        assert!((t - 4.5).abs() < 1e-9, "{t}");
+        assert!(
+            pole.intersect(&Point3::new(0.0, 0.0, 5.0), &unit(1.0, 0.0, 0.0))
+                .is_none()
+        );
+    }
+}
