@@ -240,6 +240,9 @@ fn run_convert(args: ConvertArgs) -> Result<ExitCode> {
 }
 
 fn run_info(args: InfoArgs) -> Result<ExitCode> {
+    if args.file.is_dir() {
+        bail!("{} is a folder, not an MCAP file", args.file.display());
+    }
     let file = std::fs::File::open(&args.file)
         .with_context(|| format!("cannot open {}", args.file.display()))?;
     // SAFETY: the map is read-only and lives only for this call; a file truncated underneath

@@ -40,11 +40,13 @@ pub fn isometry_from_row_major_3x4(m: &[f64; 12]) -> Result<Isometry, String> {
     if rotation.determinant() < 0.0 {
         return Err("the 3x3 block is a reflection (determinant < 0), not a rotation".into());
     }
-    let guess = nalgebra::Rotation3::from_matrix_unchecked(rotation);
-    let nearest = nalgebra::Rotation3::from_matrix_eps(&rotation, 1e-12, 100, guess);
+    let svd = rotation.svd(true, true);
+    let (u, v_t) = (svd.u.expect("requested"), svd.v_t.expect("requested"));
+    let nearest = nalgebra::Rotation3::from_matrix_unchecked(u * v_t);
+    let unit = UnitQuaternion::from_rotation_matrix(&nearest).into_inner();
     Ok(Isometry::from_parts(
         Translation3::from(translation),
-        UnitQuaternion::from_rotation_matrix(&nearest),
+        UnitQuaternion::new_normalize(unit),
     ))
 }
 

@@ -131,7 +131,7 @@ pub fn parse_calib(text: &str, path: &Path) -> Result<Option<Isometry>> {
 
 /// Checks that `bytes` is a whole number of KITTI points and returns how many.
 pub fn check_scan(bytes: &[u8], path: &Path) -> Result<usize> {
-    if bytes.len() % POINT_BYTES != 0 {
+    if !bytes.len().is_multiple_of(POINT_BYTES) {
         return Err(Error::BinSize {
             path: path.to_path_buf(),
             len: bytes.len() as u64,

@@ -111,10 +111,10 @@ pub fn simulate(
                     best = (-origin.z / dir.z, None);
                 }
                 for object in &nearby {
-                    if let Some(t) = object.intersect(&origin, &dir) {
-                        if t < best.0 {
-                            best = (t, Some(object));
-                        }
+                    if let Some(t) = object.intersect(&origin, &dir)
+                        && t < best.0
+                    {
+                        best = (t, Some(object));
                     }
                 }
                 let (range, hit) = best;
@@ -125,8 +125,9 @@ pub fn simulate(
                 let p = dir_lidar * noisy;
                 let stored = [p.x as f32, p.y as f32, p.z as f32];
                 let kind = hit.map(|o| o.kind);
-                let intensity =
-                    (reflectance(kind) + 0.05 * rng.random_range(-1.0f32..1.0)).clamp(0.0, 1.0);
+                // KITTI stores reflectance in steps of 0.01.
+                let reflect = reflectance(kind) + 0.05 * rng.random_range(-1.0f32..1.0);
+                let intensity = (reflect.clamp(0.0, 1.0) * 100.0).round() / 100.0;
                 let world = world_from_lidar
                     * Point3::new(stored[0] as f64, stored[1] as f64, stored[2] as f64);
                 column

@@ -1,0 +1,140 @@
+//! Helpers shared by the integration tests: the binary, synthetic sequences, the shared KITTI
+//! excerpt and the third-party Python readers.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// The `scanmap` binary under test.
+pub fn scanmap() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_scanmap"))
+}
+
+/// Runs `scanmap ARGS…` and returns its output.
+pub fn run(args: &[&str]) -> Output {
+    scanmap().args(args).output().expect("scanmap runs")
+}
+
+/// Runs `scanmap ARGS…`, which must succeed; returns stdout.
+pub fn run_ok(args: &[&str]) -> String {
+    let out = run(args);
+    assert!(
+        out.status.success(),
+        "scanmap {args:?} failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
+
+/// Runs `scanmap ARGS…`, which must fail with a non-zero status; returns stderr.
+pub fn run_err(args: &[&str]) -> String {
+    let out = run(args);
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(
+        !out.status.success(),
+        "scanmap {args:?} succeeded; stderr:\n{stderr}"
+    );
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    stderr
+}
+
+/// A small synthetic sequence in `dir`: `scans` scans of `beams` × `steps` rays.
+pub fn synth(dir: &Path, scans: usize, beams: usize, steps: usize) {
+    run_ok(&[
+        "synth",
+        dir.to_str().unwrap(),
+        "--scans",
+        &scans.to_string(),
+        "--beams",
+        &beams.to_string(),
+        "--azimuth-steps",
+        &steps.to_string(),
+        "--quiet",
+    ]);
+}
+
+/// Path as `&str`.
+pub fn s(path: &Path) -> &str {
+    path.to_str().unwrap()
+}
+
+/// The shared real KITTI excerpt (sequence 00, frames 0–5), if this machine has it.
+pub fn kitti_sample() -> Option<PathBuf> {
+    let dir = std::env::var_os("SCANMAP_KITTI_SAMPLE")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| {
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/kitti-00-sample")
+        });
+    if dir.join("sequences/00/velodyne").is_dir() {
+        Some(dir)
+    } else {
+        eprintln!(
+            "skipped: no KITTI excerpt at {} (set SCANMAP_KITTI_SAMPLE)",
+            dir.display()
+        );
+        None
+    }
+}
+
+/// The shared ROS 2 reference folder, if this machine has it.
+pub fn shared_ros2() -> Option<PathBuf> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/ros2");
+    if dir.is_dir() {
+        Some(dir)
+    } else {
+        eprintln!("skipped: no {}", dir.display());
+        None
+    }
+}
+
+/// The Python with the third-party readers (`mcap`, `mcap-ros2-support`, `rerun-sdk`):
+/// `$SCANMAP_PYTHON`, else the repo's `.venv`. Missing, the test is skipped, except under CI
+/// (`CI` set), where it fails: CI installs them with `tools/test`.
+pub fn python() -> Option<PathBuf> {
+    let candidate = std::env::var_os("SCANMAP_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python"));
+    let usable = Command::new(&candidate)
+        .args(["-c", "import mcap, mcap_ros2, numpy"])
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
+    if usable {
+        return Some(candidate);
+    }
+    let message = format!(
+        "no Python with mcap, mcap-ros2-support and numpy at {} (run tools/test, or set SCANMAP_PYTHON)",
+        candidate.display()
+    );
+    if std::env::var_os("CI").is_some() {
+        panic!("{message}");
+    }
+    eprintln!("skipped: {message}");
+    None
+}
+
+/// The `rerun` CLI beside [`python`].
+pub fn rerun_cli(python: &Path) -> PathBuf {
+    python.with_file_name("rerun")
+}
+
+/// Runs a script of `tests/python/` with `python`; it must succeed. Returns stdout.
+pub fn run_python(python: &Path, script: &str, args: &[&str]) -> String {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/python")
+        .join(script);
+    let out = Command::new(python)
+        .arg(&path)
+        .args(args)
+        .env("RERUN_ANALYTICS", "0")
+        .output()
+        .expect("python runs");
+    assert!(
+        out.status.success(),
+        "{script} {args:?} failed:\n{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
