@@ -63,6 +63,7 @@ impl LogFlags {
             compression: self.compression,
             compression_level: self.compression_level,
             chunk_size: self.chunk_size,
+            ..WriterParams::default()
         }
     }
 }

@@ -1,10 +1,20 @@
 //! A ROS 2 MCAP writer: profile `ros2`, `ros2msg` schemas byte-identical to rosbag2's, `cdr`
-//! messages, chunked and indexed, written atomically.
+//! messages, chunked, indexed and summarised, written atomically.
+//!
+//! Chunks are compressed on worker threads while the next chunk fills, and written in order:
+//! on two cores a LiDAR log converts at about the speed of `zstd -T2` over the same bytes. The
+//! records are the `mcap` crate's own ([`mcap::records`]), laid out as its writer lays them
+//! out: magic, header, chunks each followed by their message indexes, data end, then a summary
+//! of schemas, channels, statistics and chunk indexes with summary offsets, footer, magic.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::fs::File;
-use std::io::BufWriter;
+use std::io::{BufWriter, Cursor, Write};
 use std::path::Path;
+use std::thread::JoinHandle;
+
+use binrw::BinWrite;
+use mcap::records::{self, MessageIndexEntry, op};
 
 use crate::error::{Error, Result};
 use crate::output::AtomicFile;
@@ -23,6 +33,17 @@ pub enum Compression {
     None,
 }
 
+impl Compression {
+    /// The name MCAP records use.
+    fn record_name(self) -> &'static str {
+        match self {
+            Compression::Zstd => "zstd",
+            Compression::Lz4 => "lz4",
+            Compression::None => "",
+        }
+    }
+}
+
 /// How a [`LogWriter`] lays out its file. The defaults suit LiDAR logs.
 #[derive(Debug, Clone)]
 pub struct WriterParams {
@@ -30,9 +51,11 @@ pub struct WriterParams {
     pub compression: Compression,
     /// Compression level; 0 is the codec's default (zstd 3). Default 0.
     pub compression_level: u32,
-    /// Target uncompressed chunk size in bytes. Default 4 MiB: two KITTI scans, which keeps
-    /// zstd's two worker threads busy.
+    /// Largest uncompressed chunk in bytes; a single larger message gets a chunk of its own.
+    /// Default 4 MiB: two KITTI scans.
     pub chunk_size: u64,
+    /// Chunks compressed at once. Default: the number of CPUs.
+    pub threads: usize,
 }
 
 impl Default for WriterParams {
@@ -41,80 +64,233 @@ impl Default for WriterParams {
             compression: Compression::Zstd,
             compression_level: 0,
             chunk_size: 4 << 20,
+            threads: std::thread::available_parallelism().map_or(2, |n| n.get()),
         }
     }
 }
 
-/// Writes ROS 2 messages to an MCAP file that appears under its name only on [`finish`](Self::finish).
+/// Serialises an mcap record body with binrw.
+fn body<T: for<'a> BinWrite<Args<'a> = ()>>(record: &T) -> Vec<u8> {
+    let mut buf = Vec::new();
+    record
+        .write_le(&mut Cursor::new(&mut buf))
+        .expect("writing to memory cannot fail");
+    buf
+}
+
+/// Appends a record: opcode, u64 length, body.
+fn push_record(out: &mut Vec<u8>, opcode: u8, body: &[u8]) {
+    out.push(opcode);
+    out.extend_from_slice(&(body.len() as u64).to_le_bytes());
+    out.extend_from_slice(body);
+}
+
+fn schema_record(id: u16, name: &str, encoding: &str, data: &[u8]) -> Vec<u8> {
+    let mut b = body(&records::SchemaHeader {
+        id,
+        name: name.into(),
+        encoding: encoding.into(),
+    });
+    b.extend_from_slice(&(data.len() as u32).to_le_bytes());
+    b.extend_from_slice(data);
+    let mut out = Vec::with_capacity(b.len() + 9);
+    push_record(&mut out, op::SCHEMA, &b);
+    out
+}
+
+/// A chunk being filled: its records uncompressed, and where each message starts.
+#[derive(Default)]
+struct OpenChunk {
+    records: Vec<u8>,
+    indexes: BTreeMap<u16, Vec<MessageIndexEntry>>,
+    bounds: Option<(u64, u64)>,
+}
+
+/// A chunk compressed, ready to write.
+struct SealedChunk {
+    header: records::ChunkHeader,
+    data: Vec<u8>,
+    indexes: BTreeMap<u16, Vec<MessageIndexEntry>>,
+}
+
+fn compress(records: &[u8], compression: Compression, level: u32) -> std::io::Result<Vec<u8>> {
+    match compression {
+        Compression::Zstd => zstd::bulk::compress(records, level as i32),
+        Compression::Lz4 => {
+            let mut encoder = lz4::EncoderBuilder::new()
+                .level(level)
+                .build(Vec::with_capacity(records.len()))?;
+            encoder.write_all(records)?;
+            let (out, result) = encoder.finish();
+            result.map(|_| out)
+        }
+        Compression::None => Ok(records.to_vec()),
+    }
+}
+
+fn seal(chunk: OpenChunk, compression: Compression, level: u32) -> std::io::Result<SealedChunk> {
+    let data = compress(&chunk.records, compression, level)?;
+    let (start, end) = chunk.bounds.unwrap_or((0, 0));
+    Ok(SealedChunk {
+        header: records::ChunkHeader {
+            message_start_time: start,
+            message_end_time: end,
+            uncompressed_size: chunk.records.len() as u64,
+            uncompressed_crc: crc32fast::hash(&chunk.records),
+            compression: compression.record_name().into(),
+            compressed_size: data.len() as u64,
+        },
+        data,
+        indexes: chunk.indexes,
+    })
+}
+
+/// The output stream, counting bytes and the CRC of the data section as they pass.
+struct Sink {
+    out: BufWriter<File>,
+    position: u64,
+    crc: crc32fast::Hasher,
+}
+
+impl Sink {
+    fn write(&mut self, bytes: &[u8]) -> std::io::Result<()> {
+        self.out.write_all(bytes)?;
+        self.crc.update(bytes);
+        self.position += bytes.len() as u64;
+        Ok(())
+    }
+}
+
+/// Writes ROS 2 messages to an MCAP file that appears under its name only on
+/// [`finish`](Self::finish). Dropped unfinished, it leaves nothing behind.
 pub struct LogWriter {
-    writer: mcap::Writer<BufWriter<File>>,
+    sink: Sink,
     file: AtomicFile,
-    schemas: HashMap<&'static str, u16>,
+    params: WriterParams,
+    schema_ids: HashMap<&'static str, u16>,
+    schemas: BTreeMap<u16, Vec<u8>>,
+    channels: BTreeMap<u16, records::Channel>,
     sequences: HashMap<u16, u32>,
+    chunk: OpenChunk,
+    in_flight: VecDeque<JoinHandle<std::io::Result<SealedChunk>>>,
+    chunk_indexes: Vec<records::ChunkIndex>,
+    message_counts: BTreeMap<u16, u64>,
+    bounds: Option<(u64, u64)>,
 }
 
 impl LogWriter {
     /// Starts a log at `path`, whose folder must exist.
     pub fn create(path: &Path, params: &WriterParams) -> Result<LogWriter> {
         let file = AtomicFile::create(path)?;
-        let compression = match params.compression {
-            Compression::Zstd => Some(mcap::Compression::Zstd),
-            Compression::Lz4 => Some(mcap::Compression::Lz4),
-            Compression::None => None,
+        let mut sink = Sink {
+            out: file.writer()?,
+            position: 0,
+            crc: crc32fast::Hasher::new(),
         };
-        let writer = mcap::WriteOptions::new()
-            .profile(ros2::PROFILE)
-            .compression(compression)
-            .compression_level(params.compression_level)
-            .compression_threads(2)
-            .chunk_size(Some(params.chunk_size))
-            .create(file.writer()?)
-            .map_err(|e| Error::mcap(path, e))?;
+        let mut head = mcap::MAGIC.to_vec();
+        let header = records::Header {
+            profile: ros2::PROFILE.into(),
+            library: concat!("scanmap ", env!("CARGO_PKG_VERSION")).into(),
+        };
+        push_record(&mut head, op::HEADER, &body(&header));
+        sink.write(&head).map_err(|e| Error::io(path, e))?;
         Ok(LogWriter {
-            writer,
+            sink,
             file,
-            schemas: HashMap::new(),
+            params: WriterParams {
+                threads: params.threads.max(1),
+                ..params.clone()
+            },
+            schema_ids: HashMap::new(),
+            schemas: BTreeMap::new(),
+            channels: BTreeMap::new(),
             sequences: HashMap::new(),
+            chunk: OpenChunk::default(),
+            in_flight: VecDeque::new(),
+            chunk_indexes: Vec::new(),
+            message_counts: BTreeMap::new(),
+            bounds: None,
         })
     }
 
-    fn fail(&self, e: mcap::McapError) -> Error {
-        Error::mcap(self.file.destination(), e)
+    fn io_error(&self, e: std::io::Error) -> Error {
+        Error::io(self.file.destination(), e)
     }
 
-    /// Registers a channel of message type `M` on `topic` (and `M`'s schema, once).
+    /// Registers a channel of message type `M` on `topic` (and `M`'s schema, once). Adding the
+    /// same topic twice returns the same channel.
     pub fn add_channel<M: RosMessage>(&mut self, topic: &str) -> Result<u16> {
-        let schema_id = match self.schemas.get(M::TYPE_NAME) {
+        let schema_id = match self.schema_ids.get(M::TYPE_NAME) {
             Some(&id) => id,
             None => {
                 let text = schema::full_definition(M::TYPE_NAME)
                     .expect("scanmap ships the definition of every type it writes");
-                let id = self
-                    .writer
-                    .add_schema(M::TYPE_NAME, ros2::SCHEMA_ENCODING, text.as_bytes())
-                    .map_err(|e| self.fail(e))?;
-                self.schemas.insert(M::TYPE_NAME, id);
+                let id = self.schemas.len() as u16 + 1;
+                let record =
+                    schema_record(id, M::TYPE_NAME, ros2::SCHEMA_ENCODING, text.as_bytes());
+                self.chunk.records.extend_from_slice(&record);
+                self.schemas.insert(id, record);
+                self.schema_ids.insert(M::TYPE_NAME, id);
                 id
             }
         };
-        self.writer
-            .add_channel(schema_id, topic, ros2::MESSAGE_ENCODING, &BTreeMap::new())
-            .map_err(|e| self.fail(e))
+        if let Some(c) = self.channels.values().find(|c| c.topic == topic) {
+            if c.schema_id != schema_id {
+                return Err(Error::Argument {
+                    name: topic.into(),
+                    message: "this topic already has a channel of another message type".into(),
+                });
+            }
+            return Ok(c.id);
+        }
+        let id = self.channels.len() as u16 + 1;
+        let channel = records::Channel {
+            id,
+            schema_id,
+            topic: topic.into(),
+            message_encoding: ros2::MESSAGE_ENCODING.into(),
+            metadata: BTreeMap::new(),
+        };
+        push_record(&mut self.chunk.records, op::CHANNEL, &body(&channel));
+        self.channels.insert(id, channel);
+        Ok(id)
     }
 
     /// Writes one encoded message with log time = publish time = `time_ns`.
     pub fn write(&mut self, channel_id: u16, time_ns: u64, data: &[u8]) -> Result<()> {
+        assert!(
+            self.channels.contains_key(&channel_id),
+            "channel {channel_id} was not added with add_channel"
+        );
+        let record_len = 9 + 22 + data.len() as u64;
+        let open = self.chunk.records.len() as u64;
+        if self.chunk.bounds.is_some() && open + record_len > self.params.chunk_size {
+            self.seal_chunk()?;
+        }
         let sequence = self.sequences.entry(channel_id).or_insert(0);
-        *sequence += 1;
-        let header = mcap::records::MessageHeader {
-            channel_id,
-            sequence: *sequence,
-            log_time: time_ns,
-            publish_time: time_ns,
-        };
-        self.writer
-            .write_to_known_channel(&header, data)
-            .map_err(|e| self.fail(e))
+        *sequence = sequence.wrapping_add(1);
+        let chunk = &mut self.chunk;
+        chunk
+            .indexes
+            .entry(channel_id)
+            .or_default()
+            .push(MessageIndexEntry {
+                log_time: time_ns,
+                offset: chunk.records.len() as u64,
+            });
+        let records = &mut chunk.records;
+        records.reserve(record_len as usize);
+        records.push(op::MESSAGE);
+        records.extend_from_slice(&(22 + data.len() as u64).to_le_bytes());
+        records.extend_from_slice(&channel_id.to_le_bytes());
+        records.extend_from_slice(&sequence.to_le_bytes());
+        records.extend_from_slice(&time_ns.to_le_bytes());
+        records.extend_from_slice(&time_ns.to_le_bytes());
+        records.extend_from_slice(data);
+        chunk.bounds = Some(widen(chunk.bounds, time_ns));
+        self.bounds = Some(widen(self.bounds, time_ns));
+        *self.message_counts.entry(channel_id).or_insert(0) += 1;
+        Ok(())
     }
 
     /// Encodes `message` as CDR and writes it.
@@ -128,17 +304,309 @@ impl LogWriter {
         self.write(channel_id, time_ns, &data)
     }
 
-    /// Writes the summary, flushes, and renames the file into place. Returns its size in bytes.
+    /// Hands the open chunk to a compression thread, first writing out the oldest one if all
+    /// threads are busy.
+    fn seal_chunk(&mut self) -> Result<()> {
+        if self.chunk.records.is_empty() {
+            return Ok(());
+        }
+        while self.in_flight.len() >= self.params.threads {
+            self.write_oldest()?;
+        }
+        let chunk = std::mem::take(&mut self.chunk);
+        let (compression, level) = (self.params.compression, self.params.compression_level);
+        self.in_flight
+            .push_back(std::thread::spawn(move || seal(chunk, compression, level)));
+        Ok(())
+    }
+
+    fn write_oldest(&mut self) -> Result<()> {
+        let Some(handle) = self.in_flight.pop_front() else {
+            return Ok(());
+        };
+        let sealed = handle
+            .join()
+            .expect("chunk compression does not panic")
+            .map_err(|e| self.io_error(e))?;
+        self.write_chunk(sealed).map_err(|e| self.io_error(e))
+    }
+
+    /// Writes a chunk record and its message indexes, and remembers its chunk index.
+    fn write_chunk(&mut self, sealed: SealedChunk) -> std::io::Result<()> {
+        let chunk_start = self.sink.position;
+        let mut head = Vec::with_capacity(64);
+        let header = body(&sealed.header);
+        head.push(op::CHUNK);
+        head.extend_from_slice(&((header.len() + sealed.data.len()) as u64).to_le_bytes());
+        head.extend_from_slice(&header);
+        self.sink.write(&head)?;
+        self.sink.write(&sealed.data)?;
+        let chunk_length = self.sink.position - chunk_start;
+
+        let index_start = self.sink.position;
+        let mut message_index_offsets = BTreeMap::new();
+        let mut indexes = Vec::new();
+        for (channel_id, entries) in sealed.indexes {
+            message_index_offsets.insert(channel_id, index_start + indexes.len() as u64);
+            let index = records::MessageIndex {
+                channel_id,
+                records: entries,
+            };
+            push_record(&mut indexes, op::MESSAGE_INDEX, &body(&index));
+        }
+        self.sink.write(&indexes)?;
+        self.chunk_indexes.push(records::ChunkIndex {
+            message_start_time: sealed.header.message_start_time,
+            message_end_time: sealed.header.message_end_time,
+            chunk_start_offset: chunk_start,
+            chunk_length,
+            message_index_offsets,
+            message_index_length: indexes.len() as u64,
+            compression: sealed.header.compression,
+            compressed_size: sealed.header.compressed_size,
+            uncompressed_size: sealed.header.uncompressed_size,
+        });
+        Ok(())
+    }
+
+    /// Writes the last chunks, the summary and the footer, flushes, and renames the file into
+    /// place. Returns its size in bytes.
     pub fn finish(mut self) -> Result<u64> {
-        self.writer.finish().map_err(|e| self.fail(e))?;
-        let mut inner = self.writer.into_inner();
-        std::io::Write::flush(&mut inner).map_err(|e| Error::io(self.file.destination(), e))?;
-        drop(inner);
-        let destination = self.file.destination().to_path_buf();
+        self.seal_chunk()?;
+        while !self.in_flight.is_empty() {
+            self.write_oldest()?;
+        }
+        self.write_summary().map_err(|e| self.io_error(e))?;
+        self.sink.out.flush().map_err(|e| self.io_error(e))?;
+        let size = self.sink.position;
+        drop(self.sink);
         self.file.commit()?;
-        let size = std::fs::metadata(&destination)
-            .map_err(|e| Error::io(&destination, e))?
-            .len();
         Ok(size)
+    }
+
+    fn write_summary(&mut self) -> std::io::Result<()> {
+        let data_end = records::DataEnd {
+            data_section_crc: self.sink.crc.clone().finalize(),
+        };
+        let mut end = Vec::new();
+        push_record(&mut end, op::DATA_END, &body(&data_end));
+        self.sink.write(&end)?;
+
+        let summary_start = self.sink.position;
+        let mut summary = Vec::new();
+        let mut offsets = Vec::new();
+        let mut group = |summary: &mut Vec<u8>, opcode: u8, records: Vec<Vec<u8>>| {
+            let start = summary.len() as u64;
+            for r in records {
+                summary.extend_from_slice(&r);
+            }
+            offsets.push(records::SummaryOffset {
+                group_opcode: opcode,
+                group_start: summary_start + start,
+                group_length: summary.len() as u64 - start,
+            });
+        };
+        let record = |opcode: u8, b: Vec<u8>| {
+            let mut out = Vec::with_capacity(b.len() + 9);
+            push_record(&mut out, opcode, &b);
+            out
+        };
+        if !self.schemas.is_empty() {
+            group(
+                &mut summary,
+                op::SCHEMA,
+                self.schemas.values().cloned().collect(),
+            );
+        }
+        if !self.channels.is_empty() {
+            let channels = self
+                .channels
+                .values()
+                .map(|c| record(op::CHANNEL, body(c)))
+                .collect();
+            group(&mut summary, op::CHANNEL, channels);
+        }
+        let (start, end) = self.bounds.unwrap_or((0, 0));
+        let statistics = records::Statistics {
+            message_count: self.message_counts.values().sum(),
+            schema_count: self.schemas.len() as u16,
+            channel_count: self.channels.len() as u32,
+            attachment_count: 0,
+            metadata_count: 0,
+            chunk_count: self.chunk_indexes.len() as u32,
+            message_start_time: start,
+            message_end_time: end,
+            channel_message_counts: self.message_counts.clone(),
+        };
+        group(
+            &mut summary,
+            op::STATISTICS,
+            vec![record(op::STATISTICS, body(&statistics))],
+        );
+        if !self.chunk_indexes.is_empty() {
+            let indexes = self
+                .chunk_indexes
+                .iter()
+                .map(|c| record(op::CHUNK_INDEX, body(c)))
+                .collect();
+            group(&mut summary, op::CHUNK_INDEX, indexes);
+        }
+        let summary_offset_start = summary_start + summary.len() as u64;
+        for offset in &offsets {
+            push_record(&mut summary, op::SUMMARY_OFFSET, &body(offset));
+        }
+        // The footer's CRC covers the summary and the footer up to the CRC itself.
+        summary.push(op::FOOTER);
+        summary.extend_from_slice(&20u64.to_le_bytes());
+        summary.extend_from_slice(&summary_start.to_le_bytes());
+        summary.extend_from_slice(&summary_offset_start.to_le_bytes());
+        let summary_crc = crc32fast::hash(&summary);
+        summary.extend_from_slice(&summary_crc.to_le_bytes());
+        summary.extend_from_slice(mcap::MAGIC);
+        self.sink.write(&summary)
+    }
+}
+
+fn widen(bounds: Option<(u64, u64)>, t: u64) -> (u64, u64) {
+    match bounds {
+        None => (t, t),
+        Some((start, end)) => (start.min(t), end.max(t)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ros2::{PoseStamped, TFMessage};
+
+    fn write_log(path: &Path, params: &WriterParams) -> Vec<(u16, u64, Vec<u8>)> {
+        let mut log = LogWriter::create(path, params).unwrap();
+        let a = log.add_channel::<TFMessage>("/a").unwrap();
+        let b = log.add_channel::<PoseStamped>("/b").unwrap();
+        assert_eq!(log.add_channel::<TFMessage>("/a").unwrap(), a);
+        let mut written = Vec::new();
+        for i in 0..200u64 {
+            let channel = if i % 3 == 0 { b } else { a };
+            let data: Vec<u8> = (0..(i * 97 % 5000)).map(|j| (i + j) as u8).collect();
+            log.write(channel, 1_000 + i * 10, &data).unwrap();
+            written.push((channel, 1_000 + i * 10, data));
+        }
+        log.finish().unwrap();
+        written
+    }
+
+    fn check_log(bytes: &[u8], written: &[(u16, u64, Vec<u8>)], compression: &str) {
+        // A linear read returns every message, in order, with its bytes.
+        let linear: Vec<_> = mcap::MessageStream::new(bytes)
+            .unwrap()
+            .map(|m| {
+                let m = m.unwrap();
+                (m.channel.id, m.log_time, m.data.into_owned())
+            })
+            .collect();
+        assert_eq!(linear, written);
+
+        // The summary agrees, and every message index entry finds its message.
+        let summary = mcap::Summary::read(bytes).unwrap().unwrap();
+        let stats = summary.stats.as_ref().unwrap();
+        assert_eq!(stats.message_count, written.len() as u64);
+        assert_eq!(
+            (stats.message_start_time, stats.message_end_time),
+            (1_000, 2_990)
+        );
+        assert_eq!(summary.channels.len(), 2);
+        assert_eq!(summary.schemas.len(), 2);
+        assert!(summary.chunk_indexes.len() > 1);
+        let mut found = 0;
+        for chunk in &summary.chunk_indexes {
+            assert_eq!(chunk.compression, compression);
+            assert!(chunk.uncompressed_size <= 64 << 10);
+            for (_, entries) in summary.read_message_indexes(bytes, chunk).unwrap() {
+                for entry in entries {
+                    let m = summary.seek_message(bytes, chunk, &entry).unwrap();
+                    assert!(written.iter().any(|w| w.1 == m.log_time && w.2 == *m.data));
+                    found += 1;
+                }
+            }
+        }
+        assert_eq!(found, written.len());
+
+        // The data-section and summary CRCs are those of the bytes.
+        let footer = mcap::read::footer(bytes).unwrap();
+        let summary_end = bytes.len() - mcap::MAGIC.len() - 4;
+        let crc = u32::from_le_bytes(bytes[summary_end..summary_end + 4].try_into().unwrap());
+        assert_eq!(
+            crc,
+            crc32fast::hash(&bytes[footer.summary_start as usize..summary_end])
+        );
+        let data_end = footer.summary_start as usize - 13;
+        assert_eq!(bytes[data_end], op::DATA_END);
+        let data_crc = u32::from_le_bytes(bytes[data_end + 9..data_end + 13].try_into().unwrap());
+        assert_eq!(data_crc, crc32fast::hash(&bytes[..data_end]));
+    }
+
+    #[test]
+    fn a_multi_chunk_log_reads_back_linearly_and_through_its_indexes() {
+        let dir = tempfile::tempdir().unwrap();
+        for (compression, name) in [
+            (Compression::Zstd, "zstd"),
+            (Compression::Lz4, "lz4"),
+            (Compression::None, ""),
+        ] {
+            let path = dir.path().join(format!("{name}.mcap"));
+            let params = WriterParams {
+                compression,
+                chunk_size: 64 << 10,
+                threads: 3,
+                ..Default::default()
+            };
+            let written = write_log(&path, &params);
+            check_log(&std::fs::read(&path).unwrap(), &written, name);
+        }
+    }
+
+    #[test]
+    fn the_thread_count_does_not_change_the_bytes() {
+        let dir = tempfile::tempdir().unwrap();
+        let (one, four) = (dir.path().join("1.mcap"), dir.path().join("4.mcap"));
+        let params = |threads| WriterParams {
+            chunk_size: 64 << 10,
+            threads,
+            ..Default::default()
+        };
+        write_log(&one, &params(1));
+        write_log(&four, &params(4));
+        assert!(std::fs::read(one).unwrap() == std::fs::read(four).unwrap());
+    }
+
+    #[test]
+    fn a_message_larger_than_a_chunk_gets_a_chunk_of_its_own() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("big.mcap");
+        let params = WriterParams {
+            chunk_size: 1 << 10,
+            ..Default::default()
+        };
+        let mut log = LogWriter::create(&path, &params).unwrap();
+        let a = log.add_channel::<TFMessage>("/a").unwrap();
+        log.write(a, 1, &[7u8; 10]).unwrap();
+        log.write(a, 2, &[8u8; 5000]).unwrap();
+        log.write(a, 3, &[9u8; 10]).unwrap();
+        log.finish().unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+        assert_eq!(summary.chunk_indexes.len(), 3);
+        assert_eq!(mcap::MessageStream::new(&bytes).unwrap().count(), 3);
+    }
+
+    #[test]
+    fn an_unfinished_log_leaves_no_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("x.mcap");
+        let mut log = LogWriter::create(&path, &WriterParams::default()).unwrap();
+        let a = log.add_channel::<TFMessage>("/a").unwrap();
+        log.write(a, 1, b"abc").unwrap();
+        drop(log);
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
     }
 }

@@ -17,7 +17,7 @@ import os
 import sys
 
 import numpy as np
-from mcap.reader import make_reader
+from mcap.reader import NonSeekingReader, make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 WORLD_FROM_CAM0 = np.array([[0, 0, 1, 0], [-1, 0, 0, 0], [0, -1, 0, 0], [0, 0, 0, 1]], float)
@@ -108,6 +108,12 @@ def main():
                 check_pose("/tf_static", [v.x, v.y, v.z], quat_to_matrix(t.transform.rotation), np.linalg.inv(tr))
             else:
                 fail(f"unexpected topic {topic}")
+
+    # A second, linear pass that checks every CRC (chunks, data section, summary).
+    with open(log_path, "rb") as f:
+        linear = sum(1 for _ in NonSeekingReader(f, validate_crcs=True).iter_messages())
+    if linear != sum(counts.values()):
+        fail(f"linear read found {linear} messages, indexed read {sum(counts.values())}")
 
     if len(clouds) != len(frames):
         fail(f"{len(clouds)} clouds for {len(frames)} scans")
