@@ -162,7 +162,7 @@ fn progress_bar(len: usize, quiet: bool, what: &str) -> ProgressBar {
     }
     let bar = ProgressBar::new(len as u64);
     bar.set_style(
-        ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} scans, {per_sec}, eta {eta}")
+        ProgressStyle::with_template("{msg} [{wide_bar}] {pos}/{len} scans, eta {eta}")
             .expect("a valid template")
             .progress_chars("=> "),
     );
