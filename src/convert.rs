@@ -93,14 +93,17 @@ pub fn encode_kitti_cloud(bytes: &[u8], stamp: Time) -> Result<Vec<u8>> {
 }
 
 fn read_and_encode(scan: &ScanFile, stamp: Time) -> Result<EncodedScan> {
-    let bytes = std::fs::read(&scan.path).map_err(|e| Error::io(&scan.path, e))?;
-    let points = kitti::check_scan(&bytes, &scan.path)?;
-    if bytes.len() > u32::MAX as usize {
+    let size = std::fs::metadata(&scan.path)
+        .map_err(|e| Error::io(&scan.path, e))?
+        .len();
+    if size > u64::from(u32::MAX) {
         return Err(Error::Dataset {
             path: scan.path.clone(),
-            message: "scan is larger than a PointCloud2 can hold (4 GiB)".into(),
+            message: format!("{size} bytes is more than a PointCloud2 can hold (4 GiB)"),
         });
     }
+    let bytes = std::fs::read(&scan.path).map_err(|e| Error::io(&scan.path, e))?;
+    let points = kitti::check_scan(&bytes, &scan.path)?;
     Ok(EncodedScan {
         frame: scan.frame,
         points,

@@ -6,8 +6,10 @@ use std::path::PathBuf;
 /// Result with scanmap's [`Error`].
 pub type Result<T, E = Error> = std::result::Result<T, E>;
 
-/// Everything that can go wrong reading a dataset or a log, or writing an output.
+/// Everything that can go wrong reading a dataset or a log, or writing an output. Fields are
+/// named for what they hold: `path` the file, `line` its 1-based line, `frame` a frame number.
 #[derive(Debug, thiserror::Error)]
+#[allow(missing_docs)]
 pub enum Error {
     /// A file or folder could not be read or written.
     #[error("{}: {source}", path.display())]

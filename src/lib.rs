@@ -16,6 +16,8 @@
 //! messages, [`mcap_io`] writes and inspects logs, [`synth`] makes test sequences with ground
 //! truth.
 
+#![warn(missing_docs)]
+
 pub mod convert;
 pub mod error;
 pub mod kitti;

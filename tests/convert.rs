@@ -553,3 +553,24 @@ fn info_on_a_file_that_is_not_mcap_is_an_error() {
     let err = run_err(&["info", s(&file)]);
     assert!(err.contains("x.mcap"), "{err}");
 }
+
+#[test]
+fn a_huge_frame_number_without_times_needs_no_huge_table() {
+    // Regression: the 10 Hz default once built a table up to the largest frame number.
+    let (_dir, seq, out) = sequence();
+    std::fs::remove_file(seq.join("times.txt")).unwrap();
+    std::fs::remove_file(seq.join("poses.txt")).unwrap();
+    std::fs::rename(
+        seq.join("velodyne/000001.bin"),
+        seq.join("velodyne/999999999.bin"),
+    )
+    .unwrap();
+    let run = run(&["convert", s(&seq), "-o", s(&out), "--quiet"]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let last = messages(&out).last().unwrap().1;
+    assert_eq!(last, 99_999_999_900_000_000);
+}

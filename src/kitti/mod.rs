@@ -55,8 +55,8 @@ pub struct Sequence {
     pub dir: PathBuf,
     /// The scans, by increasing frame number.
     pub scans: Vec<ScanFile>,
-    /// Seconds from the sequence start, by frame number.
-    pub times: Vec<f64>,
+    /// Seconds from the sequence start, by frame number; `None` without `times.txt`.
+    pub times: Option<Vec<f64>>,
     /// `cam0_from_cam` by frame number, if the sequence has poses.
     pub poses: Option<Vec<Isometry>>,
     /// The `Tr` calibration, velodyne → camera 0.
@@ -94,15 +94,14 @@ impl Sequence {
             Some(text) => {
                 let times = parse_times(&text, &times_path)?;
                 check_frames(&scans, times.len(), &times_path)?;
-                times
+                Some(times)
             }
             None => {
                 warnings.push(format!(
                     "{}: missing; assuming {DEFAULT_RATE_HZ} Hz from frame 0",
                     times_path.display()
                 ));
-                let last = scans.last().map_or(0, |s| s.frame);
-                (0..=last).map(|f| f as f64 / DEFAULT_RATE_HZ).collect()
+                None
             }
         };
 
@@ -135,9 +134,13 @@ impl Sequence {
         })
     }
 
-    /// Seconds from the sequence start of `frame` (checked to exist at open).
+    /// Seconds from the sequence start of `frame` (checked to exist at open); frame / 10 Hz
+    /// without `times.txt`.
     pub fn time_of(&self, frame: usize) -> f64 {
-        self.times[frame]
+        match &self.times {
+            Some(times) => times[frame],
+            None => frame as f64 / DEFAULT_RATE_HZ,
+        }
     }
 
     /// The LiDAR pose in the world at `frame`:

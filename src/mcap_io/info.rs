@@ -9,11 +9,17 @@ use crate::error::{Error, Result};
 /// One channel of a log.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct ChannelInfo {
+    /// Channel id.
     pub id: u16,
+    /// Topic name.
     pub topic: String,
+    /// Schema (message type) name; empty without a schema.
     pub schema: String,
+    /// Schema encoding, e.g. `ros2msg`.
     pub schema_encoding: String,
+    /// Message encoding, e.g. `cdr`.
     pub message_encoding: String,
+    /// Messages on the channel.
     pub messages: u64,
     /// Messages per second over the log's time range.
     pub rate_hz: f64,
@@ -22,8 +28,11 @@ pub struct ChannelInfo {
 /// Chunks of one compression.
 #[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct ChunkInfo {
+    /// Number of chunks.
     pub chunks: u64,
+    /// Their size on disk.
     pub compressed_bytes: u64,
+    /// Their size uncompressed.
     pub uncompressed_bytes: u64,
     /// Uncompressed / compressed.
     pub ratio: f64,
@@ -32,13 +41,21 @@ pub struct ChunkInfo {
 /// A summary of a log, in the spirit of `mcap info`.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct LogInfo {
+    /// File size.
     pub file_bytes: u64,
+    /// Header profile, e.g. `ros2`.
     pub profile: String,
+    /// Header library: what wrote the file.
     pub library: String,
+    /// Messages in the log.
     pub messages: u64,
+    /// First log time, ns.
     pub start_ns: u64,
+    /// Last log time, ns.
     pub end_ns: u64,
+    /// Last minus first log time, seconds.
     pub duration_s: f64,
+    /// Channels by topic.
     pub channels: Vec<ChannelInfo>,
     /// By compression name (`zstd`, `lz4`, `none`).
     pub compression: BTreeMap<String, ChunkInfo>,

@@ -1,5 +1,7 @@
 //! The ROS 2 message types scanmap reads and writes, laid out field for field as their `.msg`
-//! definitions so that serde + CDR produce the bytes a ROS 2 node would.
+//! definitions so that serde + CDR produce the bytes a ROS 2 node would. The fields are those
+//! of the `.msg` texts in `src/ros2/msg/`.
+#![allow(missing_docs)]
 
 use serde::{Deserialize, Serialize};
 

@@ -65,6 +65,7 @@ impl Default for SynthParams {
 /// A sequence's geometry: the scene, the true LiDAR poses and the calibration.
 #[derive(Debug, Clone)]
 pub struct SynthWorld {
+    /// What stands on the ground.
     pub scene: Scene,
     /// The true LiDAR pose at each frame.
     pub world_from_lidar: Vec<Isometry>,
@@ -125,9 +126,13 @@ pub fn world(params: &SynthParams) -> SynthWorld {
 /// What [`write_sequence`] wrote.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct SynthSummary {
+    /// The sequence folder.
     pub dir: PathBuf,
+    /// Scans written.
     pub scans: usize,
+    /// Returns in all scans.
     pub points: u64,
+    /// Objects in the scene.
     pub objects: usize,
 }
 

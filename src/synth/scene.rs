@@ -9,8 +9,11 @@ use crate::math::{Point3, Vector3};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Kind {
+    /// A box 5–14 m tall, set back 12 m or more from the road.
     Building,
+    /// A box 1.4–1.6 m tall parked along the kerb.
     Car,
+    /// A cylinder 5–8 m tall on the pavement.
     Pole,
 }
 
@@ -20,15 +23,22 @@ pub enum Kind {
 pub enum Shape {
     /// A box with half extents along its own x and y axes, turned by `yaw` about z.
     Box {
+        /// Centre of the footprint, world x and y in metres.
         center: [f64; 2],
+        /// Half length and half width, metres.
         half_extents: [f64; 2],
+        /// Turn about z, radians.
         yaw: f64,
+        /// Top, metres above the ground.
         height: f64,
     },
     /// A vertical cylinder.
     Cylinder {
+        /// Axis position, world x and y in metres.
         center: [f64; 2],
+        /// Radius in metres.
         radius: f64,
+        /// Top, metres above the ground.
         height: f64,
     },
 }
@@ -36,8 +46,11 @@ pub enum Shape {
 /// One object of the scene. Ids start at 1; 0 labels the ground.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Object {
+    /// The label of its returns in the truth files.
     pub id: u32,
+    /// What it is.
     pub kind: Kind,
+    /// Where it stands and how big it is.
     #[serde(flatten)]
     pub shape: Shape,
 }
@@ -45,6 +58,7 @@ pub struct Object {
 /// The scene: objects over the ground plane z = 0.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Scene {
+    /// Everything standing on the ground.
     pub objects: Vec<Object>,
 }
 
