@@ -11,6 +11,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use scanmap::convert::{ConvertParams, ConvertSummary, convert};
 use scanmap::kitti::{Sequence, SequenceOptions};
 use scanmap::mcap_io::{Compression, WriterParams, log_info};
+use scanmap::process::{Event, MapperParams, Method, ProcessParams, ProcessSummary, process};
 use scanmap::synth::{LidarParams, SynthParams, write_sequence};
 
 /// LiDAR logs into MCAP, and maps out of them.
@@ -27,6 +28,8 @@ enum Command {
     Convert(ConvertArgs),
     /// Summarise an MCAP log: profile, time range, channels, compression.
     Info(InfoArgs),
+    /// Map a ROS 2 log: registered clouds, occupancy grids, windows, a map, a trajectory.
+    Process(ProcessArgs),
     /// Generate a synthetic KITTI sequence with ground truth.
     Synth(SynthArgs),
     /// Run the whole job on built-in synthetic data and say where the results are.
@@ -85,6 +88,89 @@ struct ConvertArgs {
     log: LogFlags,
     #[command(flatten)]
     out: OutputFlags,
+}
+
+#[derive(Debug, Args)]
+struct ProcessArgs {
+    /// The ROS 2 MCAP log to read (PointCloud2 + TF).
+    input: PathBuf,
+    /// The MCAP log to write: every input message plus the /scanmap/ topics.
+    #[arg(long, short)]
+    output: PathBuf,
+    /// The PointCloud2 topic (default: the log's only one).
+    #[arg(long)]
+    cloud_topic: Option<String>,
+    /// The fixed frame (default: world, or the root of the TF tree).
+    #[arg(long)]
+    world_frame: Option<String>,
+    /// Grid cell size in metres.
+    #[arg(long, default_value_t = 0.2)]
+    resolution: f64,
+    /// Side of the per-scan and window grids in metres.
+    #[arg(long, default_value_t = 80.0)]
+    extent: f64,
+    /// Sliding window sizes in scans, comma-separated.
+    #[arg(long, value_delimiter = ',', default_values_t = [5usize, 10, 15])]
+    windows: Vec<usize>,
+    /// How grids are made.
+    #[arg(long, value_enum, default_value_t = Method::Raycast)]
+    method: Method,
+    /// Publish the map and trajectory every K scans (and after the last).
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..))]
+    map_every: u64,
+    /// Voxel size of the accumulated map cloud in metres.
+    #[arg(long, default_value_t = 0.2)]
+    voxel: f64,
+    /// Write a PNG per grid message, the final map (PNG, PGM + YAML) and a top-down cloud image
+    /// into this folder (created; must not hold files).
+    #[arg(long)]
+    png_dir: Option<PathBuf>,
+    /// Any malformed or unposed cloud is fatal.
+    #[arg(long)]
+    strict: bool,
+    #[command(flatten)]
+    log: LogFlags,
+    #[command(flatten)]
+    out: OutputFlags,
+}
+
+impl ProcessArgs {
+    fn params(&self) -> Result<ProcessParams> {
+        let positive = |name: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(v)
+            } else {
+                Err(anyhow::anyhow!(
+                    "{name} must be a positive number of metres, not {v}"
+                ))
+            }
+        };
+        let resolution = positive("--resolution", self.resolution)?;
+        let extent = positive("--extent", self.extent)?;
+        if extent / resolution > 20_000.0 {
+            bail!("--extent {extent} at --resolution {resolution} is more than 20000 cells a side");
+        }
+        if self.windows.iter().any(|&n| n == 0) {
+            bail!("--windows takes sizes of at least 1 scan");
+        }
+        Ok(ProcessParams {
+            cloud_topic: self.cloud_topic.clone(),
+            world_frame: self.world_frame.clone(),
+            mapper: MapperParams {
+                method: self.method,
+                resolution,
+                extent,
+                windows: self.windows.clone(),
+                ..MapperParams::default()
+            },
+            map_every: self.map_every as usize,
+            voxel: positive("--voxel", self.voxel)?,
+            strict: self.strict,
+            writer: self.log.writer_params(),
+            png_dir: self.png_dir.clone(),
+            ..ProcessParams::default()
+        })
+    }
 }
 
 #[derive(Debug, Args)]
@@ -150,6 +236,7 @@ struct DemoArgs {
 pub fn run(cli: Cli) -> Result<ExitCode> {
     match cli.command {
         Command::Convert(args) => run_convert(args),
+        Command::Process(args) => run_process(args),
         Command::Info(args) => run_info(args),
         Command::Synth(args) => run_synth(args),
         Command::Demo(args) => run_demo(args),
@@ -237,6 +324,66 @@ fn print_convert_summary(summary: &ConvertSummary, out: &OutputFlags) -> Result<
 fn run_convert(args: ConvertArgs) -> Result<ExitCode> {
     let summary = convert_sequence(&args)?;
     print_convert_summary(&summary, &args.out)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+fn process_log(args: &ProcessArgs) -> Result<ProcessSummary> {
+    let params = args.params()?;
+    let bar = progress_bar(0, args.out.quiet || args.out.json, "process");
+    let summary = process(
+        &args.input,
+        &args.output,
+        &params,
+        &mut |event| match event {
+            Event::Progress { done, total } => {
+                if bar.length() != Some(total as u64) {
+                    bar.set_length(total as u64);
+                }
+                bar.set_position(done as u64);
+            }
+            Event::Warning(w) => bar.suspend(|| eprintln!("warning: {w}")),
+        },
+    )
+    .with_context(|| {
+        format!(
+            "cannot process {} into {}",
+            args.input.display(),
+            args.output.display()
+        )
+    })?;
+    bar.finish_and_clear();
+    Ok(summary)
+}
+
+fn print_process_summary(summary: &ProcessSummary, out: &OutputFlags) -> Result<()> {
+    if out.json {
+        println!("{}", serde_json::to_string_pretty(summary)?);
+    } else if !out.quiet {
+        println!(
+            "wrote {}: {} of {} clouds mapped ({} malformed, {} without a pose), {} points; \
+             {} messages copied, {} added, {:.1} MB in {:.2} s ({:.1} scans/s)",
+            summary.output.display(),
+            summary.scans,
+            summary.clouds,
+            summary.malformed,
+            summary.unposed,
+            summary.points,
+            summary.copied,
+            summary.added,
+            summary.output_bytes as f64 / 1e6,
+            summary.seconds,
+            summary.scans_per_s
+        );
+        if let Some(dir) = &summary.png_dir {
+            println!("pictures: {} files in {}", summary.pictures, dir.display());
+        }
+    }
+    Ok(())
+}
+
+fn run_process(args: ProcessArgs) -> Result<ExitCode> {
+    let summary = process_log(&args)?;
+    print_process_summary(&summary, &args.out)?;
     Ok(ExitCode::SUCCESS)
 }
 

@@ -20,12 +20,18 @@
 
 pub mod convert;
 pub mod error;
+pub mod grid;
 pub mod kitti;
 pub mod math;
 pub mod mcap_io;
 pub mod names;
 pub mod output;
+pub mod png;
+pub mod pointcloud;
+pub mod process;
 pub mod ros2;
 pub mod synth;
+pub mod tf;
+pub mod voxel;
 
 pub use error::{Error, Result};

@@ -15,3 +15,21 @@ pub const WORLD_FRAME: &str = "world";
 pub const LIDAR_FRAME: &str = "velodyne";
 /// KITTI's left grey camera: x right, y down, z forward.
 pub const CAMERA_FRAME: &str = "camera_0";
+
+/// The prefix of every topic `process` adds.
+pub const PROCESS_PREFIX: &str = "/scanmap/";
+/// Each scan registered in the world frame, `sensor_msgs/PointCloud2`.
+pub const POINTS_WORLD_TOPIC: &str = "/scanmap/points_world";
+/// Each scan's grid, `nav_msgs/OccupancyGrid`.
+pub const GRID_SCAN_TOPIC: &str = "/scanmap/grid/scan";
+/// The cumulative map, `nav_msgs/OccupancyGrid`.
+pub const GRID_MAP_TOPIC: &str = "/scanmap/grid/map";
+/// The sensor path so far, `nav_msgs/Path`.
+pub const TRAJECTORY_TOPIC: &str = "/scanmap/trajectory";
+/// The accumulated cloud, voxel-downsampled, `sensor_msgs/PointCloud2`.
+pub const MAP_POINTS_TOPIC: &str = "/scanmap/map_points";
+
+/// The grid of the last `n` scans combined, `nav_msgs/OccupancyGrid`.
+pub fn grid_window_topic(n: usize) -> String {
+    format!("/scanmap/grid/window_{n}")
+}

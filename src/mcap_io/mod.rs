@@ -2,7 +2,9 @@
 //! summary reader behind `scanmap info`.
 
 mod info;
+mod reader;
 mod writer;
 
 pub use info::{ChannelInfo, ChunkInfo, LogInfo, log_info};
+pub use reader::{InputMessage, LogReader};
 pub use writer::{Compression, LogWriter, WriterParams};

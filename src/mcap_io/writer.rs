@@ -167,7 +167,7 @@ pub struct LogWriter {
     sink: Sink,
     file: AtomicFile,
     params: WriterParams,
-    schema_ids: HashMap<&'static str, u16>,
+    schema_ids: HashMap<(String, String, Vec<u8>), u16>,
     schemas: BTreeMap<u16, Vec<u8>>,
     channels: BTreeMap<u16, records::Channel>,
     sequences: HashMap<u16, u32>,
@@ -217,47 +217,79 @@ impl LogWriter {
         Error::io(self.file.destination(), e)
     }
 
-    /// Registers a channel of message type `M` on `topic` (and `M`'s schema, once). Adding the
-    /// same topic twice returns the same channel.
-    pub fn add_channel<M: RosMessage>(&mut self, topic: &str) -> Result<u16> {
-        let schema_id = match self.schema_ids.get(M::TYPE_NAME) {
-            Some(&id) => id,
-            None => {
-                let text = schema::full_definition(M::TYPE_NAME)
-                    .expect("scanmap ships the definition of every type it writes");
-                let id = self.schemas.len() as u16 + 1;
-                let record =
-                    schema_record(id, M::TYPE_NAME, ros2::SCHEMA_ENCODING, text.as_bytes());
-                self.chunk.records.extend_from_slice(&record);
-                self.schemas.insert(id, record);
-                self.schema_ids.insert(M::TYPE_NAME, id);
-                id
-            }
-        };
-        if let Some(c) = self.channels.values().find(|c| c.topic == topic) {
-            if c.schema_id != schema_id {
-                return Err(Error::Argument {
-                    name: topic.into(),
-                    message: "this topic already has a channel of another message type".into(),
-                });
-            }
+    /// Registers a schema (once per distinct content) and returns its id.
+    pub fn add_schema(&mut self, name: &str, encoding: &str, data: &[u8]) -> u16 {
+        let key = (name.to_string(), encoding.to_string(), data.to_vec());
+        if let Some(&id) = self.schema_ids.get(&key) {
+            return id;
+        }
+        let id = self.schemas.len() as u16 + 1;
+        let record = schema_record(id, name, encoding, data);
+        self.chunk.records.extend_from_slice(&record);
+        self.schemas.insert(id, record);
+        self.schema_ids.insert(key, id);
+        id
+    }
+
+    /// Registers a channel (once per distinct content) and returns its id. `schema_id` 0 means
+    /// no schema.
+    pub fn add_raw_channel(
+        &mut self,
+        topic: &str,
+        schema_id: u16,
+        message_encoding: &str,
+        metadata: &BTreeMap<String, String>,
+    ) -> Result<u16> {
+        if let Some(c) = self.channels.values().find(|c| {
+            c.topic == topic
+                && c.schema_id == schema_id
+                && c.message_encoding == message_encoding
+                && &c.metadata == metadata
+        }) {
             return Ok(c.id);
         }
-        let id = self.channels.len() as u16 + 1;
+        let id = u16::try_from(self.channels.len() + 1).map_err(|_| Error::Argument {
+            name: topic.into(),
+            message: "a log holds at most 65535 channels".into(),
+        })?;
         let channel = records::Channel {
             id,
             schema_id,
             topic: topic.into(),
-            message_encoding: ros2::MESSAGE_ENCODING.into(),
-            metadata: BTreeMap::new(),
+            message_encoding: message_encoding.into(),
+            metadata: metadata.clone(),
         };
         push_record(&mut self.chunk.records, op::CHANNEL, &body(&channel));
         self.channels.insert(id, channel);
         Ok(id)
     }
 
-    /// Writes one encoded message with log time = publish time = `time_ns`.
+    /// Registers a channel of message type `M` on `topic` (and `M`'s schema, once).
+    pub fn add_channel<M: RosMessage>(&mut self, topic: &str) -> Result<u16> {
+        let text = schema::full_definition(M::TYPE_NAME)
+            .expect("scanmap ships the definition of every type it writes");
+        let schema_id = self.add_schema(M::TYPE_NAME, ros2::SCHEMA_ENCODING, text.as_bytes());
+        self.add_raw_channel(topic, schema_id, ros2::MESSAGE_ENCODING, &BTreeMap::new())
+    }
+
+    /// Writes one encoded message with log time = publish time = `time_ns`, numbered in its
+    /// channel's sequence.
     pub fn write(&mut self, channel_id: u16, time_ns: u64, data: &[u8]) -> Result<()> {
+        let sequence = self.sequences.entry(channel_id).or_insert(0);
+        *sequence = sequence.wrapping_add(1);
+        let sequence = *sequence;
+        self.write_raw(channel_id, sequence, time_ns, time_ns, data)
+    }
+
+    /// Writes one encoded message exactly as given.
+    pub fn write_raw(
+        &mut self,
+        channel_id: u16,
+        sequence: u32,
+        log_time: u64,
+        publish_time: u64,
+        data: &[u8],
+    ) -> Result<()> {
         assert!(
             self.channels.contains_key(&channel_id),
             "channel {channel_id} was not added with add_channel"
@@ -267,15 +299,13 @@ impl LogWriter {
         if self.chunk.bounds.is_some() && open + record_len > self.params.chunk_size {
             self.seal_chunk()?;
         }
-        let sequence = self.sequences.entry(channel_id).or_insert(0);
-        *sequence = sequence.wrapping_add(1);
         let chunk = &mut self.chunk;
         chunk
             .indexes
             .entry(channel_id)
             .or_default()
             .push(MessageIndexEntry {
-                log_time: time_ns,
+                log_time,
                 offset: chunk.records.len() as u64,
             });
         let records = &mut chunk.records;
@@ -284,11 +314,11 @@ impl LogWriter {
         records.extend_from_slice(&(22 + data.len() as u64).to_le_bytes());
         records.extend_from_slice(&channel_id.to_le_bytes());
         records.extend_from_slice(&sequence.to_le_bytes());
-        records.extend_from_slice(&time_ns.to_le_bytes());
-        records.extend_from_slice(&time_ns.to_le_bytes());
+        records.extend_from_slice(&log_time.to_le_bytes());
+        records.extend_from_slice(&publish_time.to_le_bytes());
         records.extend_from_slice(data);
-        chunk.bounds = Some(widen(chunk.bounds, time_ns));
-        self.bounds = Some(widen(self.bounds, time_ns));
+        chunk.bounds = Some(widen(chunk.bounds, log_time));
+        self.bounds = Some(widen(self.bounds, log_time));
         *self.message_counts.entry(channel_id).or_insert(0) += 1;
         Ok(())
     }
@@ -484,6 +514,7 @@ mod tests {
         let a = log.add_channel::<TFMessage>("/a").unwrap();
         let b = log.add_channel::<PoseStamped>("/b").unwrap();
         assert_eq!(log.add_channel::<TFMessage>("/a").unwrap(), a);
+        assert_eq!(log.add_channel::<TFMessage>("/c").unwrap(), 3);
         let mut written = Vec::new();
         for i in 0..200u64 {
             let channel = if i % 3 == 0 { b } else { a };
@@ -514,7 +545,7 @@ mod tests {
             (stats.message_start_time, stats.message_end_time),
             (1_000, 2_990)
         );
-        assert_eq!(summary.channels.len(), 2);
+        assert_eq!(summary.channels.len(), 3);
         assert_eq!(summary.schemas.len(), 2);
         assert!(summary.chunk_indexes.len() > 1);
         let mut found = 0;

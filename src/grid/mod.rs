@@ -1,0 +1,135 @@
+//! Occupancy grids: a world-aligned cell lattice, the two ways of filling it from a scan
+//! (the course report's height count, and ray casting with log-odds), sliding windows of
+//! scans, and the cumulative map in sparse tiles.
+
+pub mod height_count;
+pub mod logodds;
+pub mod map;
+pub mod raycast;
+pub mod window;
+
+use crate::math::Point3;
+use crate::ros2::{Header, MapMetaData, OccupancyGrid, Pose, Time};
+
+/// Cell value of unknown space in `nav_msgs/OccupancyGrid`.
+pub const UNKNOWN: i8 = -1;
+/// Cell value of certainly free space.
+pub const FREE: i8 = 0;
+/// Cell value of certainly occupied space.
+pub const OCCUPIED: i8 = 100;
+
+/// A cell of the world lattice: cell `(i, j)` covers `[i·r, (i+1)·r) × [j·r, (j+1)·r)`.
+pub type Cell = (i64, i64);
+
+/// The cell of world point `(x, y)` at resolution `r`.
+///
+/// ```
+/// assert_eq!(scanmap::grid::cell_of(0.39, -0.01, 0.2), (1, -1));
+/// ```
+pub fn cell_of(x: f64, y: f64, resolution: f64) -> Cell {
+    (
+        (x / resolution).floor() as i64,
+        (y / resolution).floor() as i64,
+    )
+}
+
+/// A rectangle of the lattice: `width × height` cells from `origin` (its lowest x, y corner).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GridWindow {
+    /// Cell size in metres.
+    pub resolution: f64,
+    /// The lattice cell at index 0.
+    pub origin: Cell,
+    /// Cells along x.
+    pub width: usize,
+    /// Cells along y.
+    pub height: usize,
+}
+
+impl GridWindow {
+    /// The square of side `extent` metres centred on the cell holding `centre`, snapped to the
+    /// lattice (an even number of cells, the centre cell just right of and above the middle).
+    pub fn centred_on(centre: &Point3<f64>, extent: f64, resolution: f64) -> GridWindow {
+        let cells = ((extent / resolution).round() as usize).max(2) & !1;
+        let (ci, cj) = cell_of(centre.x, centre.y, resolution);
+        let half = (cells / 2) as i64;
+        GridWindow {
+            resolution,
+            origin: (ci - half, cj - half),
+            width: cells,
+            height: cells,
+        }
+    }
+
+    /// The window spanning cells `lo..=hi`.
+    pub fn spanning(lo: Cell, hi: Cell, resolution: f64) -> GridWindow {
+        GridWindow {
+            resolution,
+            origin: lo,
+            width: (hi.0 - lo.0 + 1) as usize,
+            height: (hi.1 - lo.1 + 1) as usize,
+        }
+    }
+
+    /// Number of cells.
+    pub fn len(&self) -> usize {
+        self.width * self.height
+    }
+
+    /// Whether the window has no cells.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Row-major index of `cell`, if inside.
+    pub fn index(&self, cell: Cell) -> Option<usize> {
+        let (i, j) = (cell.0 - self.origin.0, cell.1 - self.origin.1);
+        (i >= 0 && j >= 0 && (i as usize) < self.width && (j as usize) < self.height)
+            .then(|| j as usize * self.width + i as usize)
+    }
+
+    /// The lattice cell at row-major `index`.
+    pub fn cell(&self, index: usize) -> Cell {
+        (
+            self.origin.0 + (index % self.width) as i64,
+            self.origin.1 + (index / self.width) as i64,
+        )
+    }
+
+    /// The window as an `OccupancyGrid` header: origin at its lowest corner, identity
+    /// orientation, in `frame_id`.
+    pub fn to_message(&self, cells: Vec<i8>, frame_id: &str, stamp: Time) -> OccupancyGrid {
+        let mut origin = Pose::default();
+        origin.position.x = self.origin.0 as f64 * self.resolution;
+        origin.position.y = self.origin.1 as f64 * self.resolution;
+        OccupancyGrid {
+            header: Header {
+                stamp,
+                frame_id: frame_id.into(),
+            },
+            info: MapMetaData {
+                map_load_time: stamp,
+                resolution: self.resolution as f32,
+                width: self.width as u32,
+                height: self.height as u32,
+                origin,
+            },
+            data: cells,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_centred_window_puts_the_sensor_cell_in_the_middle() {
+        let w = GridWindow::centred_on(&Point3::new(10.05, -3.3, 1.7), 80.0, 0.2);
+        assert_eq!((w.width, w.height), (400, 400));
+        let sensor = cell_of(10.05, -3.3, 0.2);
+        assert_eq!(w.index(sensor), Some(200 * 400 + 200));
+        assert_eq!(w.cell(w.index(sensor).unwrap()), sensor);
+        assert_eq!(w.index((w.origin.0 - 1, w.origin.1)), None);
+    }
+}

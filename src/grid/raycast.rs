@@ -1,0 +1,441 @@
+//! One scan's evidence by ray casting: which cells it saw free (miss) and occupied (hit).
+//!
+//! Returns are classed by their height above the local ground: below `obstacle_min_height`
+//! ground, up to `obstacle_max_height` obstacle, above that overhang (ignored as a hit). A 2D
+//! ray from the sensor to each return clears a cell only where the ray's height there lies in
+//! the obstacle band above that cell's ground: a beam that ends on a wall 10 m up has flown
+//! over the car in between and says nothing about it. An obstacle end cell gets a hit, a ground
+//! end cell a miss; a hit wins over a miss in the same scan, and each cell is updated at most
+//! once per scan. Returns are first deduplicated by end cell and height step, so the cost grows
+//! with cells, not points.
+
+use rayon::prelude::*;
+
+use super::{Cell, GridWindow, UNKNOWN, cell_of};
+use crate::grid::logodds::LogOdds;
+use crate::math::Point3;
+use crate::pointcloud::Point;
+
+/// Mark of a cell a ray passed through in the obstacle band, or a ground return.
+pub const MISS: u8 = 1;
+/// Mark of a cell holding an obstacle return.
+pub const HIT: u8 = 2;
+
+/// Ray casting parameters.
+#[derive(Debug, Clone)]
+pub struct RaycastParams {
+    /// Returns less than this above the local ground are ground, in m. Default 0.3.
+    pub obstacle_min_height: f64,
+    /// Returns more than this above the local ground are overhangs, in m. Default 2.0.
+    pub obstacle_max_height: f64,
+    /// Rays are traced at most this far (horizontally); farther returns only clear up to it,
+    /// in m. Default: half the grid extent.
+    pub max_range: Option<f64>,
+    /// Cell size of the ground estimate, in m. Default 1.0.
+    pub ground_cell: f64,
+    /// The local ground is the lowest return within this many ground cells. Default 2.
+    pub ground_radius: usize,
+    /// Return heights are rounded to this step when deduplicating rays, in m. Default 0.25.
+    pub height_step: f64,
+}
+
+impl Default for RaycastParams {
+    fn default() -> Self {
+        RaycastParams {
+            obstacle_min_height: 0.3,
+            obstacle_max_height: 2.0,
+            max_range: None,
+            ground_cell: 1.0,
+            ground_radius: 2,
+            height_step: 0.25,
+        }
+    }
+}
+
+/// What one scan saw, on its window: [`MISS`], [`HIT`] or 0 (nothing) per cell.
+#[derive(Debug, Clone)]
+pub struct ScanEvidence {
+    /// The cells covered.
+    pub window: GridWindow,
+    /// One mark per cell, row-major.
+    pub marks: Vec<u8>,
+}
+
+impl ScanEvidence {
+    /// The scan alone as grid values: a hit's probability, a miss's, or unknown.
+    pub fn to_cells(&self, logodds: &LogOdds) -> Vec<i8> {
+        let hit = LogOdds::to_cell(logodds.accumulate(0.0, 1, 0));
+        let miss = LogOdds::to_cell(logodds.accumulate(0.0, 0, 1));
+        self.marks
+            .iter()
+            .map(|&m| match m {
+                HIT => hit,
+                MISS => miss,
+                _ => UNKNOWN,
+            })
+            .collect()
+    }
+}
+
+/// The local ground height, on a coarse grid over the scan's window.
+#[derive(Debug, Clone)]
+pub struct Ground {
+    resolution: f64,
+    origin: Cell,
+    width: usize,
+    height: usize,
+    z: Vec<f32>,
+    fallback: f32,
+}
+
+impl Ground {
+    /// Estimates the ground under `window` from `points`: per coarse cell the lowest return
+    /// within `radius` cells; where there is none, the median of those near the sensor.
+    pub fn estimate(
+        points: &[Point],
+        sensor: &Point3<f64>,
+        window: &GridWindow,
+        params: &RaycastParams,
+    ) -> Ground {
+        let resolution = params.ground_cell;
+        let lo = cell_of(
+            window.origin.0 as f64 * window.resolution,
+            window.origin.1 as f64 * window.resolution,
+            resolution,
+        );
+        let span = |n: usize| (n as f64 * window.resolution / resolution).ceil() as usize + 1;
+        let (width, height) = (span(window.width), span(window.height));
+        let mut lowest = vec![f32::INFINITY; width * height];
+        let index = |x: f64, y: f64| {
+            let (i, j) = cell_of(x, y, resolution);
+            let (i, j) = (i - lo.0, j - lo.1);
+            (i >= 0 && j >= 0 && (i as usize) < width && (j as usize) < height)
+                .then(|| j as usize * width + i as usize)
+        };
+        for p in points {
+            if let Some(k) = index(p[0] as f64, p[1] as f64) {
+                lowest[k] = lowest[k].min(p[2]);
+            }
+        }
+        let r = params.ground_radius as i64;
+        let mut z = vec![f32::NAN; width * height];
+        for j in 0..height as i64 {
+            for i in 0..width as i64 {
+                let mut m = f32::INFINITY;
+                for dj in -r..=r {
+                    for di in -r..=r {
+                        let (a, b) = (i + di, j + dj);
+                        if a >= 0 && b >= 0 && (a as usize) < width && (b as usize) < height {
+                            m = m.min(lowest[b as usize * width + a as usize]);
+                        }
+                    }
+                }
+                if m.is_finite() {
+                    z[j as usize * width + i as usize] = m;
+                }
+            }
+        }
+        let mut near: Vec<f32> = Vec::new();
+        for (k, &m) in lowest.iter().enumerate() {
+            let (i, j) = ((k % width) as i64 + lo.0, (k / width) as i64 + lo.1);
+            let (x, y) = ((i as f64 + 0.5) * resolution, (j as f64 + 0.5) * resolution);
+            if m.is_finite() && (x - sensor.x).hypot(y - sensor.y) < 20.0 {
+                near.push(m);
+            }
+        }
+        near.sort_by(f32::total_cmp);
+        let fallback = near
+            .get(near.len() / 2)
+            .copied()
+            .unwrap_or(sensor.z as f32 - 1.7);
+        Ground {
+            resolution,
+            origin: lo,
+            width,
+            height,
+            z,
+            fallback,
+        }
+    }
+
+    /// The ground height under world point `(x, y)`.
+    pub fn at(&self, x: f64, y: f64) -> f32 {
+        let (i, j) = cell_of(x, y, self.resolution);
+        let (i, j) = (i - self.origin.0, j - self.origin.1);
+        if i >= 0 && j >= 0 && (i as usize) < self.width && (j as usize) < self.height {
+            let z = self.z[j as usize * self.width + i as usize];
+            if !z.is_nan() {
+                return z;
+            }
+        }
+        self.fallback
+    }
+}
+
+/// What a deduplicated ray does at its end.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+enum End {
+    /// Past the range limit, or an overhang: only clears on the way.
+    Nothing = 0,
+    Ground = 1,
+    Obstacle = 2,
+}
+
+/// Visits the cells a 2D segment passes through, from `(u0, v0)` to `(u1, v1)` in cell units,
+/// excluding the end cell, with the segment parameter at the middle of each cell's stretch.
+/// Stops when `visit` returns false.
+fn trace(u0: f64, v0: f64, u1: f64, v1: f64, mut visit: impl FnMut(i64, i64, f64) -> bool) {
+    let (du, dv) = (u1 - u0, v1 - v0);
+    let (mut i, mut j) = (u0.floor() as i64, v0.floor() as i64);
+    let (ie, je) = (u1.floor() as i64, v1.floor() as i64);
+    let step_i = if du > 0.0 { 1 } else { -1 };
+    let step_j = if dv > 0.0 { 1 } else { -1 };
+    let next = |c: i64, step: i64, o: f64, d: f64| {
+        if d == 0.0 {
+            f64::INFINITY
+        } else {
+            ((c + (step > 0) as i64) as f64 - o) / d
+        }
+    };
+    let mut t_i = next(i, step_i, u0, du);
+    let mut t_j = next(j, step_j, v0, dv);
+    let (dt_i, dt_j) = (
+        if du == 0.0 {
+            f64::INFINITY
+        } else {
+            1.0 / du.abs()
+        },
+        if dv == 0.0 {
+            f64::INFINITY
+        } else {
+            1.0 / dv.abs()
+        },
+    );
+    let mut t_enter = 0.0;
+    let limit = (ie - i).abs() + (je - j).abs() + 2;
+    for _ in 0..limit {
+        if (i, j) == (ie, je) {
+            return;
+        }
+        let t_exit = t_i.min(t_j).min(1.0);
+        if !visit(i, j, 0.5 * (t_enter + t_exit)) {
+            return;
+        }
+        if t_i < t_j {
+            i += step_i;
+            t_enter = t_i;
+            t_i += dt_i;
+        } else {
+            j += step_j;
+            t_enter = t_j;
+            t_j += dt_j;
+        }
+        if t_enter >= 1.0 {
+            return;
+        }
+    }
+}
+
+/// The evidence of one scan of world-frame `points` taken from `sensor`, on `window`.
+pub fn scan_evidence(
+    points: &[Point],
+    sensor: &Point3<f64>,
+    window: &GridWindow,
+    params: &RaycastParams,
+) -> ScanEvidence {
+    let ground = Ground::estimate(points, sensor, window, params);
+    let res = window.resolution;
+    let max_range = params
+        .max_range
+        .unwrap_or(0.5 * window.width.min(window.height) as f64 * res);
+    let (h_min, h_max) = (
+        params.obstacle_min_height as f32,
+        params.obstacle_max_height as f32,
+    );
+
+    // Deduplicate: one ray per (end cell, height step, end kind).
+    let mut rays: Vec<u64> = points
+        .iter()
+        .filter_map(|p| {
+            let (dx, dy) = (p[0] as f64 - sensor.x, p[1] as f64 - sensor.y);
+            let r = dx.hypot(dy);
+            let (x, y, z, end) = if r > max_range {
+                let f = max_range / r;
+                (
+                    sensor.x + dx * f,
+                    sensor.y + dy * f,
+                    sensor.z + (p[2] as f64 - sensor.z) * f,
+                    End::Nothing,
+                )
+            } else {
+                let above = p[2] - ground.at(p[0] as f64, p[1] as f64);
+                let end = if above < h_min {
+                    End::Ground
+                } else if above <= h_max {
+                    End::Obstacle
+                } else {
+                    End::Nothing
+                };
+                (p[0] as f64, p[1] as f64, p[2] as f64, end)
+            };
+            let index = window.index(cell_of(x, y, res))? as u64;
+            let zq =
+                ((z / params.height_step).round() as i64).clamp(-(1 << 20), 1 << 20) + (1 << 20);
+            Some(index << 24 | (zq as u64) << 2 | end as u64)
+        })
+        .collect();
+    rays.sort_unstable();
+    rays.dedup();
+
+    let (su, sv) = (
+        sensor.x / res - window.origin.0 as f64,
+        sensor.y / res - window.origin.1 as f64,
+    );
+    let sz = sensor.z as f32;
+    let chunk = rays
+        .len()
+        .div_ceil(rayon::current_num_threads().max(1))
+        .max(1);
+    let marks = rays
+        .par_chunks(chunk)
+        .map(|rays| {
+            let mut marks = vec![0u8; window.len()];
+            for &ray in rays {
+                let index = (ray >> 24) as usize;
+                let z_end = (((ray >> 2) & ((1 << 22) - 1)) as i64 - (1 << 20)) as f32
+                    * params.height_step as f32;
+                let end_cell = window.cell(index);
+                let (eu, ev) = (
+                    (end_cell.0 - window.origin.0) as f64 + 0.5,
+                    (end_cell.1 - window.origin.1) as f64 + 0.5,
+                );
+                let rising = z_end > sz;
+                trace(su, sv, eu, ev, |i, j, t| {
+                    if i < 0 || j < 0 || i as usize >= window.width || j as usize >= window.height {
+                        return true;
+                    }
+                    let k = j as usize * window.width + i as usize;
+                    let (x, y) = (
+                        (i + window.origin.0) as f64 * res + 0.5 * res,
+                        (j + window.origin.1) as f64 * res + 0.5 * res,
+                    );
+                    let above = sz + t as f32 * (z_end - sz) - ground.at(x, y);
+                    if above >= h_min && above <= h_max {
+                        marks[k] = MISS;
+                    }
+                    !(rising && above > h_max)
+                });
+            }
+            marks
+        })
+        .reduce(
+            || vec![0u8; window.len()],
+            |mut a, b| {
+                for (x, y) in a.iter_mut().zip(b) {
+                    *x |= y;
+                }
+                a
+            },
+        );
+    let mut marks = if marks.is_empty() {
+        vec![0u8; window.len()]
+    } else {
+        marks
+    };
+
+    // End cells: ground returns are misses, obstacle returns hits, and hits win.
+    for &ray in &rays {
+        let index = (ray >> 24) as usize;
+        match ray & 3 {
+            1 if marks[index] != HIT => marks[index] = MISS,
+            2 => marks[index] = HIT,
+            _ => {}
+        }
+    }
+    ScanEvidence {
+        window: *window,
+        marks,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn flat_ground_scan(sensor: &Point3<f64>, radii: &[f64], extra: &[Point]) -> Vec<Point> {
+        let mut points = Vec::new();
+        for k in 0..720 {
+            let a = k as f64 * std::f64::consts::TAU / 720.0;
+            for &r in radii {
+                points.push([
+                    (sensor.x + r * a.cos()) as f32,
+                    (sensor.y + r * a.sin()) as f32,
+                    0.0,
+                    0.3,
+                ]);
+            }
+        }
+        points.extend_from_slice(extra);
+        points
+    }
+
+    #[test]
+    fn trace_visits_each_cell_between_start_and_end_once() {
+        let mut cells = Vec::new();
+        trace(0.5, 0.5, 3.5, 1.5, |i, j, _| {
+            cells.push((i, j));
+            true
+        });
+        assert_eq!(cells.first(), Some(&(0, 0)));
+        assert!(!cells.contains(&(3, 1)), "the end cell is not visited");
+        assert_eq!(cells.len(), 4, "{cells:?}");
+    }
+
+    #[test]
+    fn ground_returns_clear_the_space_around_the_sensor() {
+        let sensor = Point3::new(0.0, 0.0, 1.73);
+        let window = GridWindow::centred_on(&sensor, 50.0, 0.2);
+        let evidence = scan_evidence(
+            &flat_ground_scan(&sensor, &[3.0, 6.0, 10.0, 15.0, 20.0], &[]),
+            &sensor,
+            &window,
+            &RaycastParams::default(),
+        );
+        let at = |x: f64, y: f64| evidence.marks[window.index(cell_of(x, y, 0.2)).unwrap()];
+        assert_eq!(at(5.0, 0.1), MISS);
+        assert_eq!(at(-8.0, 0.05), MISS);
+        assert_eq!(at(24.0, 0.0), 0, "nothing seen past the last ring");
+        assert!(!evidence.marks.contains(&HIT));
+    }
+
+    #[test]
+    fn a_pole_is_a_hit_and_a_beam_flying_over_a_car_does_not_clear_it() {
+        let sensor = Point3::new(0.0, 0.0, 1.73);
+        let window = GridWindow::centred_on(&sensor, 60.0, 0.2);
+        // Ground seen out to 6 m; a pole at (8, 0) with returns 0.5..2 m up; a wall at (20, 8.4)
+        // hit 6 m up by a ray that passes (12, 5) 4.4 m up, where a car could stand unseen.
+        let mut extra: Vec<Point> = (0..6)
+            .map(|k| [8.0, 0.05, 0.5 + 0.3 * k as f32, 0.5])
+            .collect();
+        extra.push([20.1, 8.4, 6.0, 0.5]);
+        let evidence = scan_evidence(
+            &flat_ground_scan(&sensor, &[3.0, 6.0], &extra),
+            &sensor,
+            &window,
+            &RaycastParams::default(),
+        );
+        let at = |x: f64, y: f64| evidence.marks[window.index(cell_of(x, y, 0.2)).unwrap()];
+        assert_eq!(at(8.0, 0.05), HIT);
+        assert_eq!(
+            at(12.0, 5.0),
+            0,
+            "a ray high above a cell does not clear it"
+        );
+        assert_eq!(
+            at(1.2, 0.5),
+            MISS,
+            "near the sensor the same ray is in the band"
+        );
+        assert_eq!(at(20.1, 8.4), 0, "an overhang is not a hit");
+    }
+}

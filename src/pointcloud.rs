@@ -1,0 +1,407 @@
+//! `sensor_msgs/PointCloud2` layouts: find x, y, z (and intensity) in any field order, offset,
+//! point step and row step, float32 or float64 (or any numeric type), either byte order,
+//! organized or not; skip points whose x, y or z is not finite.
+
+use std::fmt;
+
+use crate::ros2::{Header, PointCloud2, PointField, Time, datatype};
+
+/// A point: x, y, z, intensity (0 where the cloud has none).
+pub type Point = [f32; 4];
+
+/// Why a cloud cannot be read.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CloudFault(pub String);
+
+impl fmt::Display for CloudFault {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for CloudFault {}
+
+/// Most points one cloud may hold; more is taken for a corrupt header.
+pub const MAX_POINTS: u64 = 1 << 26;
+
+#[derive(Debug, Clone, Copy)]
+struct Field {
+    offset: usize,
+    datatype: u8,
+}
+
+impl Field {
+    fn read(self, point: &[u8], big_endian: bool) -> f64 {
+        let at = |n: usize| -> [u8; 8] {
+            let mut b = [0u8; 8];
+            b[..n].copy_from_slice(&point[self.offset..self.offset + n]);
+            if big_endian {
+                b[..n].reverse();
+            }
+            b
+        };
+        match self.datatype {
+            datatype::INT8 => point[self.offset] as i8 as f64,
+            datatype::UINT8 => point[self.offset] as f64,
+            datatype::INT16 => i16::from_le_bytes(at(2)[..2].try_into().unwrap()) as f64,
+            datatype::UINT16 => u16::from_le_bytes(at(2)[..2].try_into().unwrap()) as f64,
+            datatype::INT32 => i32::from_le_bytes(at(4)[..4].try_into().unwrap()) as f64,
+            datatype::UINT32 => u32::from_le_bytes(at(4)[..4].try_into().unwrap()) as f64,
+            datatype::FLOAT32 => f32::from_le_bytes(at(4)[..4].try_into().unwrap()) as f64,
+            _ => f64::from_le_bytes(at(8)),
+        }
+    }
+}
+
+/// Where a cloud's values are, checked against its data.
+#[derive(Debug, Clone)]
+pub struct Layout {
+    x: Field,
+    y: Field,
+    z: Field,
+    intensity: Option<Field>,
+    point_step: usize,
+    row_step: usize,
+    width: usize,
+    height: usize,
+    big_endian: bool,
+}
+
+fn find(
+    fields: &[PointField],
+    names: &[&str],
+    point_step: usize,
+) -> Result<Option<Field>, CloudFault> {
+    let Some(field) = names
+        .iter()
+        .find_map(|n| fields.iter().find(|f| f.name == *n))
+    else {
+        return Ok(None);
+    };
+    let size = datatype::size(field.datatype).ok_or_else(|| {
+        CloudFault(format!(
+            "field {:?} has unknown datatype {}",
+            field.name, field.datatype
+        ))
+    })?;
+    if field.count == 0 {
+        return Err(CloudFault(format!("field {:?} has count 0", field.name)));
+    }
+    if field.offset as usize + size > point_step {
+        return Err(CloudFault(format!(
+            "field {:?} at offset {} ({size} bytes) does not fit in point_step {point_step}",
+            field.name, field.offset
+        )));
+    }
+    Ok(Some(Field {
+        offset: field.offset as usize,
+        datatype: field.datatype,
+    }))
+}
+
+impl Layout {
+    /// Checks `cloud`'s header against its data: x, y, z present; every field inside the point;
+    /// rows inside the data; no more than [`MAX_POINTS`].
+    pub fn of(cloud: &PointCloud2) -> Result<Layout, CloudFault> {
+        let (width, height) = (cloud.width as u64, cloud.height as u64);
+        let points = width * height;
+        if points > MAX_POINTS {
+            return Err(CloudFault(format!(
+                "{width} x {height} points is more than the {MAX_POINTS} a cloud may hold"
+            )));
+        }
+        let point_step = cloud.point_step as usize;
+        let row_step = cloud.row_step as u64;
+        if points > 0 && point_step == 0 {
+            return Err(CloudFault("point_step is 0".into()));
+        }
+        if row_step < width * point_step as u64 {
+            return Err(CloudFault(format!(
+                "row_step {row_step} is less than width {width} x point_step {point_step}"
+            )));
+        }
+        let needed = row_step * height;
+        if (cloud.data.len() as u64) < needed {
+            return Err(CloudFault(format!(
+                "data is {} bytes, less than row_step {row_step} x height {height} = {needed}",
+                cloud.data.len()
+            )));
+        }
+        let axis = |name: &str| {
+            find(&cloud.fields, &[name], point_step)?
+                .ok_or_else(|| CloudFault(format!("no {name:?} field")))
+        };
+        Ok(Layout {
+            x: axis("x")?,
+            y: axis("y")?,
+            z: axis("z")?,
+            intensity: find(
+                &cloud.fields,
+                &["intensity", "reflectance", "i"],
+                point_step,
+            )?,
+            point_step,
+            row_step: row_step as usize,
+            width: width as usize,
+            height: height as usize,
+            big_endian: cloud.is_bigendian,
+        })
+    }
+
+    /// Whether this is the layout KITTI and scanmap write: little-endian float32 x, y, z,
+    /// intensity at 0, 4, 8, 12, point_step 16, rows packed.
+    fn is_packed_xyzi_f32(&self) -> bool {
+        let f32_at = |f: Field, o| f.datatype == datatype::FLOAT32 && f.offset == o;
+        !self.big_endian
+            && self.point_step == 16
+            && self.row_step == 16 * self.width
+            && f32_at(self.x, 0)
+            && f32_at(self.y, 4)
+            && f32_at(self.z, 8)
+            && self.intensity.is_some_and(|i| f32_at(i, 12))
+    }
+
+    /// The points of `data` with finite x, y and z, in order.
+    pub fn points(&self, data: &[u8]) -> Vec<Point> {
+        let mut out = Vec::with_capacity(self.width * self.height);
+        if self.is_packed_xyzi_f32() {
+            let bytes = &data[..16 * self.width * self.height];
+            out.extend(
+                bytes
+                    .chunks_exact(16)
+                    .map(|p| {
+                        let f = |i: usize| f32::from_le_bytes([p[i], p[i + 1], p[i + 2], p[i + 3]]);
+                        [f(0), f(4), f(8), f(12)]
+                    })
+                    .filter(|p| p[0].is_finite() && p[1].is_finite() && p[2].is_finite()),
+            );
+            return out;
+        }
+        for row in 0..self.height {
+            let row_data = &data[row * self.row_step..];
+            for col in 0..self.width {
+                let p = &row_data[col * self.point_step..(col + 1) * self.point_step];
+                let be = self.big_endian;
+                let (x, y, z) = (self.x.read(p, be), self.y.read(p, be), self.z.read(p, be));
+                if !(x.is_finite() && y.is_finite() && z.is_finite()) {
+                    continue;
+                }
+                let i = self.intensity.map_or(0.0, |f| f.read(p, be));
+                out.push([x as f32, y as f32, z as f32, i as f32]);
+            }
+        }
+        out
+    }
+}
+
+/// The fields of scanmap's clouds: x, y, z, intensity as float32 at 0, 4, 8, 12.
+pub fn xyzi_fields() -> Vec<PointField> {
+    ["x", "y", "z", "intensity"]
+        .iter()
+        .enumerate()
+        .map(|(i, name)| PointField {
+            name: name.to_string(),
+            offset: 4 * i as u32,
+            datatype: datatype::FLOAT32,
+            count: 1,
+        })
+        .collect()
+}
+
+/// `points` as an unorganized x, y, z, intensity float32 cloud in `frame_id`.
+pub fn xyzi_cloud<'a>(points: &'a [Point], frame_id: &str, stamp: Time) -> PointCloud2<'a> {
+    let data: &[u8] = bytemuck::cast_slice(points);
+    PointCloud2 {
+        header: Header {
+            stamp,
+            frame_id: frame_id.into(),
+        },
+        height: 1,
+        width: points.len() as u32,
+        fields: xyzi_fields(),
+        is_bigendian: false,
+        point_step: 16,
+        row_step: data.len() as u32,
+        data,
+        is_dense: true,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn field(name: &str, offset: u32, datatype: u8) -> PointField {
+        PointField {
+            name: name.into(),
+            offset,
+            datatype,
+            count: 1,
+        }
+    }
+
+    fn cloud<'a>(
+        fields: Vec<PointField>,
+        step: u32,
+        width: u32,
+        height: u32,
+        data: &'a [u8],
+    ) -> PointCloud2<'a> {
+        PointCloud2 {
+            header: Header::default(),
+            height,
+            width,
+            fields,
+            is_bigendian: false,
+            point_step: step,
+            row_step: step.wrapping_mul(width),
+            data,
+            is_dense: false,
+        }
+    }
+
+    #[test]
+    fn a_velodyne_driver_layout_with_ring_and_time_is_read() {
+        // x y z intensity float32, ring uint16, time float32: point_step 22.
+        let mut data = Vec::new();
+        for (x, ring) in [(1.0f32, 3u16), (2.0, 4)] {
+            for v in [x, -x, 0.5, 7.0] {
+                data.extend_from_slice(&v.to_le_bytes());
+            }
+            data.extend_from_slice(&ring.to_le_bytes());
+            data.extend_from_slice(&0.01f32.to_le_bytes());
+        }
+        let fields = vec![
+            field("x", 0, datatype::FLOAT32),
+            field("y", 4, datatype::FLOAT32),
+            field("z", 8, datatype::FLOAT32),
+            field("intensity", 12, datatype::FLOAT32),
+            field("ring", 16, datatype::UINT16),
+            field("time", 18, datatype::FLOAT32),
+        ];
+        let c = cloud(fields, 22, 2, 1, &data);
+        assert_eq!(
+            Layout::of(&c).unwrap().points(c.data),
+            [[1.0, -1.0, 0.5, 7.0], [2.0, -2.0, 0.5, 7.0]]
+        );
+    }
+
+    #[test]
+    fn float64_fields_in_any_order_in_an_organized_cloud_with_padding() {
+        // z, x, y as float64, no intensity, 4 bytes of padding; 2 rows of 2, row padding of 8.
+        let mut data = Vec::new();
+        for row in 0..2 {
+            for col in 0..2 {
+                let (x, y, z) = (
+                    col as f64,
+                    row as f64,
+                    if row == 1 && col == 1 { f64::NAN } else { 9.0 },
+                );
+                for v in [z, x, y] {
+                    data.extend_from_slice(&v.to_le_bytes());
+                }
+                data.extend_from_slice(&[0; 4]);
+            }
+            data.extend_from_slice(&[0; 8]);
+        }
+        let fields = vec![
+            field("z", 0, datatype::FLOAT64),
+            field("x", 8, datatype::FLOAT64),
+            field("y", 16, datatype::FLOAT64),
+        ];
+        let mut c = cloud(fields, 28, 2, 2, &data);
+        c.row_step = 64;
+        let points = Layout::of(&c).unwrap().points(c.data);
+        assert_eq!(
+            points,
+            [
+                [0.0, 0.0, 9.0, 0.0],
+                [1.0, 0.0, 9.0, 0.0],
+                [0.0, 1.0, 9.0, 0.0]
+            ]
+        );
+    }
+
+    #[test]
+    fn big_endian_clouds_are_read() {
+        let mut data = Vec::new();
+        for v in [1.5f32, 2.5, 3.5] {
+            data.extend_from_slice(&v.to_be_bytes());
+        }
+        let fields = vec![
+            field("x", 0, datatype::FLOAT32),
+            field("y", 4, datatype::FLOAT32),
+            field("z", 8, datatype::FLOAT32),
+        ];
+        let mut c = cloud(fields, 12, 1, 1, &data);
+        c.is_bigendian = true;
+        assert_eq!(
+            Layout::of(&c).unwrap().points(c.data),
+            [[1.5, 2.5, 3.5, 0.0]]
+        );
+    }
+
+    #[test]
+    fn faults_are_named() {
+        let data = [0u8; 32];
+        let xyz = || {
+            vec![
+                field("x", 0, datatype::FLOAT32),
+                field("y", 4, datatype::FLOAT32),
+                field("z", 8, datatype::FLOAT32),
+            ]
+        };
+        let short = cloud(xyz(), 16, 4, 1, &data);
+        assert!(
+            Layout::of(&short)
+                .unwrap_err()
+                .0
+                .contains("less than row_step 64 x height 1")
+        );
+        let no_z = cloud(xyz()[..2].to_vec(), 16, 2, 1, &data);
+        assert_eq!(Layout::of(&no_z).unwrap_err().0, "no \"z\" field");
+        let huge = cloud(xyz(), 16, 1 << 31, 1, &data);
+        assert!(Layout::of(&huge).unwrap_err().0.contains("more than"));
+        let outside = cloud(
+            vec![
+                field("x", 14, datatype::FLOAT32),
+                field("y", 4, 7),
+                field("z", 8, 7),
+            ],
+            16,
+            2,
+            1,
+            &data,
+        );
+        assert!(
+            Layout::of(&outside)
+                .unwrap_err()
+                .0
+                .contains("does not fit in point_step 16")
+        );
+    }
+
+    #[test]
+    fn the_packed_fast_path_agrees_with_the_general_one() {
+        let points: Vec<Point> = (0..50)
+            .map(|i| [i as f32, -(i as f32), 0.5 * i as f32, 0.01 * i as f32])
+            .collect();
+        let c = xyzi_cloud(&points, "world", Time::default());
+        let layout = Layout::of(&c).unwrap();
+        assert!(layout.is_packed_xyzi_f32());
+        let general = layout.clone();
+        let slow: Vec<Point> = (0..50)
+            .map(|i| {
+                let p = &c.data[i * 16..i * 16 + 16];
+                [
+                    general.x.read(p, false) as f32,
+                    general.y.read(p, false) as f32,
+                    general.z.read(p, false) as f32,
+                    general.intensity.unwrap().read(p, false) as f32,
+                ]
+            })
+            .collect();
+        assert_eq!(layout.points(c.data), slow);
+        assert_eq!(slow, points);
+    }
+}

@@ -1,0 +1,178 @@
+//! The mapping stage: one registered scan in, the grids of that scan, its windows and the map
+//! out, by either method.
+
+use std::collections::VecDeque;
+
+use crate::grid::GridWindow;
+use crate::grid::height_count::{self, ColumnCounts, HeightCountParams};
+use crate::grid::logodds::{LogOdds, LogOddsParams};
+use crate::grid::map::TiledMap;
+use crate::grid::raycast::{self, RaycastParams};
+use crate::grid::window::EvidenceWindows;
+use crate::math::Point3;
+use crate::pointcloud::Point;
+
+/// How grids are made.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    /// Ray casting with log-odds updates: free, occupied and unknown space.
+    #[default]
+    Raycast,
+    /// The course report's method: occupied where a column spans several height bins.
+    HeightCount,
+}
+
+/// The grids one scan produced.
+#[derive(Debug, Clone)]
+pub struct ScanGrids {
+    /// The scan's window (centred on the sensor) and its cells.
+    pub scan: (GridWindow, Vec<i8>),
+    /// `(N, cells)` on the same window for each window size reached.
+    pub windows: Vec<(usize, Vec<i8>)>,
+}
+
+/// Grid parameters of the mapping stage.
+#[derive(Debug, Clone)]
+pub struct MapperParams {
+    /// Method. Default ray casting.
+    pub method: Method,
+    /// Cell size in m. Default 0.2.
+    pub resolution: f64,
+    /// Side of the per-scan and window grids in m. Default 80.
+    pub extent: f64,
+    /// Window sizes in scans. Default 5, 10, 15.
+    pub windows: Vec<usize>,
+    /// Ray casting.
+    pub raycast: RaycastParams,
+    /// Height count.
+    pub height_count: HeightCountParams,
+    /// Log-odds sensor model.
+    pub logodds: LogOddsParams,
+}
+
+impl Default for MapperParams {
+    fn default() -> Self {
+        MapperParams {
+            method: Method::Raycast,
+            resolution: 0.2,
+            extent: 80.0,
+            windows: vec![5, 10, 15],
+            raycast: RaycastParams::default(),
+            height_count: HeightCountParams::default(),
+            logodds: LogOddsParams::default(),
+        }
+    }
+}
+
+enum State {
+    Raycast {
+        windows: EvidenceWindows,
+        map: TiledMap,
+    },
+    HeightCount {
+        history: VecDeque<Vec<u64>>,
+        windows: Vec<(usize, ColumnCounts)>,
+        map: ColumnCounts,
+    },
+}
+
+/// The mapping state across scans.
+pub struct Mapper {
+    params: MapperParams,
+    logodds: LogOdds,
+    state: State,
+}
+
+impl Mapper {
+    /// A mapper with nothing seen.
+    pub fn new(params: MapperParams) -> Self {
+        let logodds = LogOdds::from(params.logodds);
+        let state = match params.method {
+            Method::Raycast => State::Raycast {
+                windows: EvidenceWindows::new(&params.windows),
+                map: TiledMap::new(params.resolution, logodds),
+            },
+            Method::HeightCount => {
+                let mut sizes = params.windows.clone();
+                sizes.sort_unstable();
+                sizes.dedup();
+                State::HeightCount {
+                    history: VecDeque::new(),
+                    windows: sizes
+                        .into_iter()
+                        .filter(|&n| n > 0)
+                        .map(|n| (n, ColumnCounts::default()))
+                        .collect(),
+                    map: ColumnCounts::default(),
+                }
+            }
+        };
+        Mapper {
+            params,
+            logodds,
+            state,
+        }
+    }
+
+    /// Adds one scan of world-frame `points` seen from `sensor`; returns its grids.
+    pub fn add_scan(&mut self, points: &[Point], sensor: &Point3<f64>) -> ScanGrids {
+        let p = &self.params;
+        let window = GridWindow::centred_on(sensor, p.extent, p.resolution);
+        match &mut self.state {
+            State::Raycast { windows, map } => {
+                let evidence = raycast::scan_evidence(points, sensor, &window, &p.raycast);
+                let scan = evidence.to_cells(&self.logodds);
+                map.update(&evidence);
+                windows.push(evidence);
+                ScanGrids {
+                    scan: (window, scan),
+                    windows: windows.grids(&window, &self.logodds),
+                }
+            }
+            State::HeightCount {
+                history,
+                windows,
+                map,
+            } => {
+                let bin = p.height_count.height_bin.unwrap_or(p.resolution);
+                let voxels = height_count::voxels(points, p.resolution, bin);
+                let mut alone = ColumnCounts::default();
+                alone.add(&voxels);
+                let scan = alone.grid(&window, p.height_count.min_bins_scan);
+                map.add(&voxels);
+                history.push_front(voxels);
+                let seen = history.len();
+                let mut grids = Vec::new();
+                for (n, counts) in windows.iter_mut() {
+                    counts.add(&history[0]);
+                    if seen > *n {
+                        counts.remove(&history[*n]);
+                    }
+                    if seen >= *n {
+                        grids.push((*n, counts.grid(&window, p.height_count.min_bins_combined)));
+                    }
+                }
+                let longest = windows.last().map_or(0, |w| w.0);
+                history.truncate(longest.max(1));
+                ScanGrids {
+                    scan: (window, scan),
+                    windows: grids,
+                }
+            }
+        }
+    }
+
+    /// The cumulative map over everything seen, or `None` before the first scan.
+    pub fn map(&self) -> Option<(GridWindow, Vec<i8>)> {
+        match &self.state {
+            State::Raycast { map, .. } => map.grid(),
+            State::HeightCount { map, .. } => {
+                let (lo, hi) = map.bounds()?;
+                let window = GridWindow::spanning(lo, hi, self.params.resolution);
+                let cells = map.grid(&window, self.params.height_count.min_bins_combined);
+                Some((window, cells))
+            }
+        }
+    }
+}

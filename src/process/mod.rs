@@ -1,0 +1,757 @@
+//! `scanmap process`: one pass over a ROS 2 log in log-time order. Every input message is
+//! copied unchanged; each cloud is posed through TF, registered in the world frame and mapped,
+//! and the results are written beside the input as new channels.
+//!
+//! ```text
+//! input message ──copy──────────────────────────────────────────────▶ output
+//!   /tf, /tf_static ──▶ TF buffer
+//!   cloud ──decode──▶ wait for TF ──pose──▶ register ──▶ mapper ──▶ /scanmap/* (+ PNGs)
+//! ```
+
+mod mapper;
+mod pictures;
+
+use std::collections::{BTreeMap, VecDeque};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+pub use mapper::{MapperParams, Method, ScanGrids};
+
+use crate::error::{Error, Result};
+use crate::grid::GridWindow;
+use crate::math::{Isometry, Point3};
+use crate::mcap_io::{InputMessage, LogReader, LogWriter, WriterParams};
+use crate::names::{self, WORLD_FRAME};
+use crate::pointcloud::{self, Layout, Point};
+use crate::ros2::{
+    self, Header, OccupancyGrid, Path as PathMsg, PointCloud2, PoseStamped, RosMessage, TFMessage,
+    Time,
+};
+use crate::tf::{TfBuffer, TfParams};
+use crate::voxel::VoxelMap;
+use mapper::Mapper;
+use pictures::PictureDir;
+
+/// What `process` does beyond the defaults.
+#[derive(Debug, Clone)]
+pub struct ProcessParams {
+    /// The cloud topic; default the log's only PointCloud2 topic.
+    pub cloud_topic: Option<String>,
+    /// The fixed frame; default `world`, or the root of the clouds' TF tree if there is none.
+    pub world_frame: Option<String>,
+    /// Grids.
+    pub mapper: MapperParams,
+    /// Publish the map and trajectory every this many scans (and after the last). Default 10.
+    pub map_every: usize,
+    /// Voxel size of the accumulated map cloud in m. Default 0.2.
+    pub voxel: f64,
+    /// Any malformed or unposed cloud is fatal. Default off: skipped with a warning.
+    pub strict: bool,
+    /// TF lookups.
+    pub tf: TfParams,
+    /// How long (log time) a cloud waits for TF to cover its stamp, in ns. Default 0.5 s.
+    pub tf_wait_ns: u64,
+    /// Output layout.
+    pub writer: WriterParams,
+    /// Where to write PNGs, if anywhere.
+    pub png_dir: Option<PathBuf>,
+}
+
+impl Default for ProcessParams {
+    fn default() -> Self {
+        ProcessParams {
+            cloud_topic: None,
+            world_frame: None,
+            mapper: MapperParams::default(),
+            map_every: 10,
+            voxel: 0.2,
+            strict: false,
+            tf: TfParams::default(),
+            tf_wait_ns: 500_000_000,
+            writer: WriterParams::default(),
+            png_dir: None,
+        }
+    }
+}
+
+/// What a run did.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ProcessSummary {
+    /// The log read.
+    pub input: PathBuf,
+    /// The log written.
+    pub output: PathBuf,
+    /// The cloud topic used.
+    pub cloud_topic: String,
+    /// The fixed frame used.
+    pub world_frame: String,
+    /// Grid method.
+    pub method: Method,
+    /// Clouds on the cloud topic.
+    pub clouds: usize,
+    /// Clouds registered and mapped.
+    pub scans: usize,
+    /// Clouds skipped as malformed.
+    pub malformed: usize,
+    /// Clouds skipped for want of a pose.
+    pub unposed: usize,
+    /// Points registered.
+    pub points: u64,
+    /// Input messages copied.
+    pub copied: u64,
+    /// Messages added.
+    pub added: u64,
+    /// Size of the output log.
+    pub output_bytes: u64,
+    /// Where the pictures are, and how many files.
+    pub png_dir: Option<PathBuf>,
+    /// Picture files written.
+    pub pictures: usize,
+    /// Wall time.
+    pub seconds: f64,
+    /// Scans mapped per second.
+    pub scans_per_s: f64,
+    /// Every warning, in order.
+    pub warnings: Vec<String>,
+}
+
+/// Progress events.
+#[derive(Debug, Clone)]
+pub enum Event<'a> {
+    /// Clouds handled so far.
+    Progress {
+        /// Clouds mapped or skipped.
+        done: usize,
+        /// Clouds in the log, from its statistics (0 if unknown).
+        total: usize,
+    },
+    /// Something was skipped or replaced.
+    Warning(&'a str),
+}
+
+/// A cloud decoded and waiting for its pose.
+struct Pending {
+    index: usize,
+    log_time: u64,
+    stamp: Time,
+    frame: String,
+    points: Vec<Point>,
+}
+
+/// Output channel ids of the added topics.
+struct Channels {
+    points_world: u16,
+    grid_scan: u16,
+    windows: BTreeMap<usize, u16>,
+    grid_map: u16,
+    trajectory: u16,
+    map_points: u16,
+}
+
+/// The whole run's state.
+struct Run<'p> {
+    params: &'p ProcessParams,
+    input: PathBuf,
+    cloud_topic: String,
+    world_frame: Option<String>,
+    log: LogWriter,
+    channels: Channels,
+    tf: TfBuffer,
+    mapper: Mapper,
+    voxels: VoxelMap,
+    trajectory: Vec<PoseStamped>,
+    pending: VecDeque<Pending>,
+    pictures: Option<PictureDir>,
+    summary_warnings: Vec<String>,
+    clouds: usize,
+    scans: usize,
+    malformed: usize,
+    unposed: usize,
+    points: u64,
+    copied: u64,
+    added: u64,
+    last_log_time: u64,
+    map_published_at: usize,
+    last_scan: Option<ScanTime>,
+}
+
+/// When a scan was: its index among the clouds, log time and stamp.
+#[derive(Debug, Clone, Copy)]
+struct ScanTime {
+    index: usize,
+    log_time: u64,
+    stamp: Time,
+}
+
+/// The cloud topic: `wanted`, else the only PointCloud2 topic; an error lists the candidates.
+fn choose_cloud_topic(
+    summary: &mcap::Summary,
+    wanted: Option<&str>,
+    path: &Path,
+) -> Result<String> {
+    let mut clouds: Vec<&str> = summary
+        .channels
+        .values()
+        .filter(|c| {
+            c.schema
+                .as_ref()
+                .is_some_and(|s| is_type(&s.name, PointCloud2::TYPE_NAME))
+        })
+        .map(|c| c.topic.as_str())
+        .collect();
+    clouds.sort_unstable();
+    clouds.dedup();
+    let fail = |message: String| Error::Log {
+        path: path.into(),
+        message,
+    };
+    match wanted {
+        Some(topic) if clouds.contains(&topic) => Ok(topic.to_string()),
+        Some(topic) => Err(fail(format!(
+            "no sensor_msgs/msg/PointCloud2 topic {topic:?}; the PointCloud2 topics are: {}",
+            if clouds.is_empty() {
+                "(none)".to_string()
+            } else {
+                clouds.join(", ")
+            }
+        ))),
+        None => match clouds.as_slice() {
+            [one] => Ok(one.to_string()),
+            [] => {
+                let mut topics: Vec<String> = summary
+                    .channels
+                    .values()
+                    .map(|c| {
+                        format!(
+                            "{} ({})",
+                            c.topic,
+                            c.schema.as_ref().map_or("no schema", |s| s.name.as_str())
+                        )
+                    })
+                    .collect();
+                topics.sort();
+                Err(fail(format!(
+                    "no sensor_msgs/msg/PointCloud2 topic; the log has: {}",
+                    if topics.is_empty() {
+                        "no channels".to_string()
+                    } else {
+                        topics.join(", ")
+                    }
+                )))
+            }
+            many => Err(fail(format!(
+                "several PointCloud2 topics ({}); choose one with --cloud-topic",
+                many.join(", ")
+            ))),
+        },
+    }
+}
+
+/// Whether schema name `name` is ROS 2 type `type_name` (`pkg/msg/Type`, or `pkg/Type`).
+fn is_type(name: &str, type_name: &str) -> bool {
+    name == type_name || name == type_name.replacen("/msg/", "/", 1)
+}
+
+/// Processes the log at `input` into `output`.
+pub fn process(
+    input: &Path,
+    output: &Path,
+    params: &ProcessParams,
+    events: &mut dyn FnMut(Event),
+) -> Result<ProcessSummary> {
+    let started = Instant::now();
+    let file = std::fs::File::open(input).map_err(|e| Error::io(input, e))?;
+    // SAFETY: read-only map of a log nobody should be writing while it is processed; a file
+    // truncated underneath would fault, as with any memory-mapped reader.
+    let bytes = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| Error::io(input, e))?;
+    let reader = LogReader::new(&bytes, input)?;
+    let cloud_topic = choose_cloud_topic(reader.summary(), params.cloud_topic.as_deref(), input)?;
+    let total = reader
+        .summary()
+        .stats
+        .as_ref()
+        .map(|s| {
+            reader
+                .summary()
+                .channels
+                .values()
+                .filter(|c| c.topic == cloud_topic)
+                .map(|c| s.channel_message_counts.get(&c.id).copied().unwrap_or(0))
+                .sum::<u64>() as usize
+        })
+        .unwrap_or(0);
+
+    let pictures = params
+        .png_dir
+        .as_deref()
+        .map(PictureDir::create)
+        .transpose()?;
+    let mut log = LogWriter::create(output, &params.writer)?;
+    let mut warnings = Vec::new();
+    let id_map = copy_channels(&mut log, reader.summary(), &mut warnings)?;
+    let channels = add_channels(&mut log, &params.mapper.windows)?;
+    for w in &warnings {
+        events(Event::Warning(w));
+    }
+
+    let mut run = Run {
+        params,
+        input: input.into(),
+        cloud_topic,
+        world_frame: params.world_frame.clone(),
+        log,
+        channels,
+        tf: TfBuffer::new(params.tf.clone()),
+        mapper: Mapper::new(params.mapper.clone()),
+        voxels: VoxelMap::new(params.voxel),
+        trajectory: Vec::new(),
+        pending: VecDeque::new(),
+        pictures,
+        summary_warnings: warnings,
+        clouds: 0,
+        scans: 0,
+        malformed: 0,
+        unposed: 0,
+        points: 0,
+        copied: 0,
+        added: 0,
+        last_log_time: 0,
+        map_published_at: 0,
+        last_scan: None,
+    };
+
+    reader.for_each_message(|message| {
+        if let Some(&out) = id_map.get(&message.channel.id) {
+            run.log.write_raw(
+                out,
+                message.sequence,
+                message.log_time,
+                message.publish_time,
+                message.data,
+            )?;
+            run.copied += 1;
+        }
+        run.last_log_time = run.last_log_time.max(message.log_time);
+        run.ingest(&message, events)?;
+        run.drain(false, events)?;
+        events(Event::Progress {
+            done: run.clouds - run.pending.len(),
+            total,
+        });
+        Ok(())
+    })?;
+    run.drain(true, events)?;
+    run.finish(output, started)
+}
+
+/// Copies the input's schemas and channels (but earlier `/scanmap/` output); returns the map
+/// from input to output channel ids.
+fn copy_channels(
+    log: &mut LogWriter,
+    summary: &mcap::Summary,
+    warnings: &mut Vec<String>,
+) -> Result<BTreeMap<u16, u16>> {
+    let mut ids = BTreeMap::new();
+    let mut channels: Vec<_> = summary.channels.values().collect();
+    channels.sort_by_key(|c| c.id);
+    for c in channels {
+        if c.topic.starts_with(names::PROCESS_PREFIX) {
+            let count = summary
+                .stats
+                .as_ref()
+                .and_then(|s| s.channel_message_counts.get(&c.id))
+                .copied()
+                .unwrap_or(0);
+            warnings.push(format!(
+                "{}: {count} messages from an earlier scanmap run are not copied; this run writes the topic anew",
+                c.topic
+            ));
+            continue;
+        }
+        let schema_id = match &c.schema {
+            Some(s) => log.add_schema(&s.name, &s.encoding, &s.data),
+            None => 0,
+        };
+        ids.insert(
+            c.id,
+            log.add_raw_channel(&c.topic, schema_id, &c.message_encoding, &c.metadata)?,
+        );
+    }
+    Ok(ids)
+}
+
+fn add_channels(log: &mut LogWriter, windows: &[usize]) -> Result<Channels> {
+    let mut sizes: Vec<usize> = windows.iter().copied().filter(|&n| n > 0).collect();
+    sizes.sort_unstable();
+    sizes.dedup();
+    Ok(Channels {
+        points_world: log.add_channel::<PointCloud2>(names::POINTS_WORLD_TOPIC)?,
+        grid_scan: log.add_channel::<OccupancyGrid>(names::GRID_SCAN_TOPIC)?,
+        windows: sizes
+            .into_iter()
+            .map(|n| {
+                Ok((
+                    n,
+                    log.add_channel::<OccupancyGrid>(&names::grid_window_topic(n))?,
+                ))
+            })
+            .collect::<Result<_>>()?,
+        grid_map: log.add_channel::<OccupancyGrid>(names::GRID_MAP_TOPIC)?,
+        trajectory: log.add_channel::<PathMsg>(names::TRAJECTORY_TOPIC)?,
+        map_points: log.add_channel::<PointCloud2>(names::MAP_POINTS_TOPIC)?,
+    })
+}
+
+/// `world_from_sensor` applied to each point, in f64, stored as f32.
+pub fn register(points: &[Point], world_from_sensor: &Isometry) -> Vec<Point> {
+    let m = world_from_sensor.to_homogeneous();
+    points
+        .iter()
+        .map(|p| {
+            let (x, y, z) = (p[0] as f64, p[1] as f64, p[2] as f64);
+            [
+                (m[(0, 0)] * x + m[(0, 1)] * y + m[(0, 2)] * z + m[(0, 3)]) as f32,
+                (m[(1, 0)] * x + m[(1, 1)] * y + m[(1, 2)] * z + m[(1, 3)]) as f32,
+                (m[(2, 0)] * x + m[(2, 1)] * y + m[(2, 2)] * z + m[(2, 3)]) as f32,
+                p[3],
+            ]
+        })
+        .collect()
+}
+
+/// A picture file name for a grid topic and scan: `/scanmap/grid/window_5`, 12 →
+/// `grid_window_5_000012`.
+fn picture_name(topic: &str, scan: usize) -> String {
+    format!(
+        "{}_{scan:06}",
+        topic
+            .trim_start_matches(names::PROCESS_PREFIX)
+            .replace('/', "_")
+    )
+}
+
+impl Run<'_> {
+    fn warn(&mut self, message: String, events: &mut dyn FnMut(Event)) {
+        events(Event::Warning(&message));
+        self.summary_warnings.push(message);
+    }
+
+    /// A fault in one message: fatal with `--strict`, else a warning.
+    fn fault(&mut self, message: String, events: &mut dyn FnMut(Event)) -> Result<()> {
+        if self.params.strict {
+            return Err(Error::Log {
+                path: self.input.clone(),
+                message: format!("{message} (--strict)"),
+            });
+        }
+        self.warn(message, events);
+        Ok(())
+    }
+
+    fn ingest(&mut self, message: &InputMessage<'_>, events: &mut dyn FnMut(Event)) -> Result<()> {
+        let topic = message.channel.topic.as_str();
+        let schema = message
+            .channel
+            .schema
+            .as_ref()
+            .map_or("", |s| s.name.as_str());
+        if (topic == names::TF_TOPIC || topic == names::TF_STATIC_TOPIC)
+            && is_type(schema, TFMessage::TYPE_NAME)
+        {
+            match ros2::cdr::decode::<TFMessage>(message.data, TFMessage::TYPE_NAME) {
+                Ok(tf) => self.tf.insert(&tf, topic == names::TF_STATIC_TOPIC),
+                Err(e) => self.fault(
+                    format!("{topic} at log time {}: {e}", message.log_time),
+                    events,
+                )?,
+            }
+            return Ok(());
+        }
+        if topic != self.cloud_topic {
+            return Ok(());
+        }
+        self.clouds += 1;
+        match decode_cloud(message) {
+            Ok((header, points)) => self.pending.push_back(Pending {
+                index: self.clouds - 1,
+                log_time: message.log_time,
+                stamp: header.stamp,
+                frame: header.frame_id.trim_start_matches('/').to_string(),
+                points,
+            }),
+            Err(fault) => {
+                self.malformed += 1;
+                self.fault(
+                    format!("{topic} at log time {}: skipped: {fault}", message.log_time),
+                    events,
+                )?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Maps the waiting clouds whose pose can be looked up (all of them at the end).
+    fn drain(&mut self, at_end: bool, events: &mut dyn FnMut(Event)) -> Result<()> {
+        while let Some(front) = self.pending.front() {
+            let stamp = front.stamp.to_nanos();
+            let ready = at_end
+                || self.world_frame.as_deref() == Some(front.frame.as_str())
+                || self.tf.covers(&front.frame, stamp)
+                || self.last_log_time > front.log_time.saturating_add(self.params.tf_wait_ns);
+            if !ready {
+                return Ok(());
+            }
+            let cloud = self.pending.pop_front().expect("front exists");
+            self.map_cloud(cloud, events)?;
+        }
+        Ok(())
+    }
+
+    fn world_frame_for(&mut self, frame: &str, events: &mut dyn FnMut(Event)) -> String {
+        if let Some(world) = &self.world_frame {
+            return world.clone();
+        }
+        let root = self.tf.root_of(frame);
+        let world = if root == WORLD_FRAME
+            || self.tf.lookup(WORLD_FRAME, frame, 0).is_ok()
+            || root == frame
+        {
+            WORLD_FRAME.to_string()
+        } else {
+            self.warn(
+                format!(
+                    "no frame {WORLD_FRAME:?} in TF; using the root frame {root:?} as the world"
+                ),
+                events,
+            );
+            root
+        };
+        self.world_frame = Some(world.clone());
+        world
+    }
+
+    fn map_cloud(&mut self, cloud: Pending, events: &mut dyn FnMut(Event)) -> Result<()> {
+        let world = self.world_frame_for(&cloud.frame, events);
+        let stamp_ns = cloud.stamp.to_nanos();
+        let world_from_sensor = match self.tf.lookup(&world, &cloud.frame, stamp_ns) {
+            Ok(pose) => pose,
+            Err(e) => {
+                self.unposed += 1;
+                let message = format!(
+                    "{} at log time {}: skipped: no pose for frame {:?} at {:.6} s: {e}",
+                    self.cloud_topic,
+                    cloud.log_time,
+                    cloud.frame,
+                    stamp_ns as f64 / 1e9
+                );
+                return self.fault(message, events);
+            }
+        };
+        let world_points = register(&cloud.points, &world_from_sensor);
+        let sensor = Point3::from(world_from_sensor.translation.vector);
+        let grids = self.mapper.add_scan(&world_points, &sensor);
+        self.voxels.add(&world_points);
+        self.trajectory.push(PoseStamped {
+            header: Header {
+                stamp: cloud.stamp,
+                frame_id: world.clone(),
+            },
+            pose: (&world_from_sensor).into(),
+        });
+        self.scans += 1;
+        self.points += world_points.len() as u64;
+        let at = ScanTime {
+            index: cloud.index,
+            log_time: cloud.log_time,
+            stamp: cloud.stamp,
+        };
+        self.write_scan(&at, &world, &world_points, grids)?;
+        if self.scans % self.params.map_every.max(1) == 0 {
+            self.publish_map(&at, &world)?;
+        }
+        self.last_scan = Some(at);
+        Ok(())
+    }
+
+    /// Writes a grid message (and its picture) at the time of scan `at`.
+    fn write_grid(
+        &mut self,
+        channel: u16,
+        topic: &str,
+        at: &ScanTime,
+        window: &GridWindow,
+        cells: Vec<i8>,
+    ) -> Result<()> {
+        if let Some(pictures) = &mut self.pictures {
+            pictures.grid(&picture_name(topic, at.index), window, &cells)?;
+        }
+        let world = self
+            .world_frame
+            .clone()
+            .unwrap_or_else(|| WORLD_FRAME.to_string());
+        let grid: OccupancyGrid = window.to_message(cells, &world, at.stamp);
+        let data = ros2::cdr::encode_with_capacity(&grid, grid.data.len() + 256)?;
+        let log_time = at.log_time;
+        self.log.write(channel, log_time, &data)?;
+        self.added += 1;
+        Ok(())
+    }
+
+    fn write_scan(
+        &mut self,
+        at: &ScanTime,
+        world: &str,
+        points: &[Point],
+        grids: ScanGrids,
+    ) -> Result<()> {
+        let registered = pointcloud::xyzi_cloud(points, world, at.stamp);
+        let data = ros2::cdr::encode_with_capacity(&registered, points.len() * 16 + 256)?;
+        self.log
+            .write(self.channels.points_world, at.log_time, &data)?;
+        self.added += 1;
+        let (window, cells) = grids.scan;
+        self.write_grid(
+            self.channels.grid_scan,
+            names::GRID_SCAN_TOPIC,
+            at,
+            &window,
+            cells,
+        )?;
+        for (n, cells) in grids.windows {
+            let channel = self.channels.windows[&n];
+            self.write_grid(channel, &names::grid_window_topic(n), at, &window, cells)?;
+        }
+        Ok(())
+    }
+
+    /// Publishes the map and the trajectory so far, at the time of scan `at`.
+    fn publish_map(&mut self, at: &ScanTime, world: &str) -> Result<()> {
+        self.map_published_at = self.scans;
+        if let Some((window, cells)) = self.mapper.map() {
+            self.write_grid(
+                self.channels.grid_map,
+                names::GRID_MAP_TOPIC,
+                at,
+                &window,
+                cells,
+            )?;
+        }
+        let path = PathMsg {
+            header: Header {
+                stamp: at.stamp,
+                frame_id: world.into(),
+            },
+            poses: self.trajectory.clone(),
+        };
+        self.log
+            .write_message(self.channels.trajectory, at.log_time, &path)?;
+        self.added += 1;
+        Ok(())
+    }
+
+    fn finish(mut self, output: &Path, started: Instant) -> Result<ProcessSummary> {
+        let world = self
+            .world_frame
+            .clone()
+            .unwrap_or_else(|| WORLD_FRAME.to_string());
+        if let Some(at) = self.last_scan.take() {
+            if self.map_published_at != self.scans {
+                self.publish_map(&at, &world)?;
+            }
+            let map_points = self.voxels.points();
+            let cloud = pointcloud::xyzi_cloud(&map_points, &world, at.stamp);
+            let data = ros2::cdr::encode_with_capacity(&cloud, map_points.len() * 16 + 256)?;
+            self.log
+                .write(self.channels.map_points, at.log_time, &data)?;
+            self.added += 1;
+            if let (Some(pictures), Some((window, cells))) = (&mut self.pictures, self.mapper.map())
+            {
+                pictures.final_map(&window, &cells)?;
+                pictures.top_down(&window, &map_points)?;
+            }
+        }
+        if self.scans == 0 {
+            return Err(Error::Log {
+                path: self.input.clone(),
+                message: if self.clouds == 0 {
+                    format!("no messages on {}", self.cloud_topic)
+                } else {
+                    format!(
+                        "every cloud on {} failed ({} malformed, {} without a pose); nothing written",
+                        self.cloud_topic, self.malformed, self.unposed
+                    )
+                },
+            });
+        }
+        let output_bytes = self.log.finish()?;
+        let pictures = self.pictures.as_ref().map_or(0, |p| p.written());
+        let png_dir = self.pictures.map(|p| p.commit()).transpose()?;
+        let seconds = started.elapsed().as_secs_f64();
+        Ok(ProcessSummary {
+            input: self.input,
+            output: output.into(),
+            cloud_topic: self.cloud_topic,
+            world_frame: world,
+            method: self.params.mapper.method,
+            clouds: self.clouds,
+            scans: self.scans,
+            malformed: self.malformed,
+            unposed: self.unposed,
+            points: self.points,
+            copied: self.copied,
+            added: self.added,
+            output_bytes,
+            png_dir,
+            pictures,
+            seconds,
+            scans_per_s: self.scans as f64 / seconds.max(1e-9),
+            warnings: self.summary_warnings,
+        })
+    }
+}
+
+/// A cloud's header and its finite points in its own frame, or why not.
+fn decode_cloud(message: &InputMessage<'_>) -> std::result::Result<(Header, Vec<Point>), String> {
+    if message.channel.message_encoding != ros2::MESSAGE_ENCODING {
+        return Err(format!(
+            "message encoding {:?} is not cdr",
+            message.channel.message_encoding
+        ));
+    }
+    let cloud: PointCloud2 =
+        ros2::cdr::decode(message.data, PointCloud2::TYPE_NAME).map_err(|e| e.to_string())?;
+    let layout = Layout::of(&cloud).map_err(|e| e.to_string())?;
+    Ok((cloud.header.clone(), layout.points(cloud.data)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn picture_names_follow_topics() {
+        assert_eq!(
+            picture_name("/scanmap/grid/window_5", 12),
+            "grid_window_5_000012"
+        );
+        assert_eq!(picture_name(names::GRID_SCAN_TOPIC, 0), "grid_scan_000000");
+    }
+
+    #[test]
+    fn registration_applies_rotation_then_translation() {
+        let pose = Isometry::from_parts(
+            crate::math::Translation3::new(1.0, 2.0, 3.0),
+            crate::math::UnitQuaternion::from_axis_angle(
+                &crate::math::Vector3::z_axis(),
+                std::f64::consts::FRAC_PI_2,
+            ),
+        );
+        let out = register(&[[1.0, 0.0, 0.0, 0.5]], &pose);
+        assert!(
+            (out[0][0] - 1.0).abs() < 1e-6
+                && (out[0][1] - 3.0).abs() < 1e-6
+                && out[0][2] == 3.0
+                && out[0][3] == 0.5
+        );
+    }
+}

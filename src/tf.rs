@@ -1,0 +1,307 @@
+//! A transform tree built from `/tf` and `/tf_static`, looked up at a time with interpolation
+//! between neighbouring samples (linear translation, spherical rotation), as tf2 does.
+
+use std::collections::{HashMap, VecDeque};
+
+use crate::math::Isometry;
+use crate::ros2::TFMessage;
+
+/// How lookups treat time.
+#[derive(Debug, Clone)]
+pub struct TfParams {
+    /// How far past the first or last sample of a moving transform a lookup may reach, using
+    /// that sample, in ns. Default 50 ms.
+    pub tolerance_ns: u64,
+    /// How much history each moving transform keeps, in ns. Default 30 s.
+    pub history_ns: u64,
+}
+
+impl Default for TfParams {
+    fn default() -> Self {
+        TfParams {
+            tolerance_ns: 50_000_000,
+            history_ns: 30_000_000_000,
+        }
+    }
+}
+
+#[derive(Debug, Clone)]
+struct Edge {
+    parent: String,
+    is_static: bool,
+    /// (stamp ns, parent_from_child), by stamp.
+    samples: VecDeque<(u64, Isometry)>,
+}
+
+/// The transforms seen so far.
+#[derive(Debug, Clone, Default)]
+pub struct TfBuffer {
+    params: TfParams,
+    edges: HashMap<String, Edge>,
+}
+
+/// Why a lookup failed.
+#[derive(Debug, Clone, PartialEq, Eq)]
+#[allow(missing_docs)] // Fields name the frames and times involved.
+pub enum LookupError {
+    /// A frame on the way has no transform to its parent (yet).
+    UnknownFrame(String),
+    /// The two frames are in different trees.
+    NotConnected { target: String, source: String },
+    /// A moving transform has no samples near the time.
+    OutOfRange {
+        parent: String,
+        child: String,
+        time_ns: u64,
+        first_ns: u64,
+        last_ns: u64,
+    },
+}
+
+impl std::fmt::Display for LookupError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            LookupError::UnknownFrame(frame) => {
+                write!(f, "no transform from frame {frame:?} to a parent")
+            }
+            LookupError::NotConnected { target, source } => {
+                write!(
+                    f,
+                    "frames {target:?} and {source:?} are not connected by transforms"
+                )
+            }
+            LookupError::OutOfRange {
+                parent,
+                child,
+                time_ns,
+                first_ns,
+                last_ns,
+            } => write!(
+                f,
+                "transform {parent} -> {child} at {:.6} s is outside its samples ({:.6} .. {:.6} s)",
+                *time_ns as f64 / 1e9,
+                *first_ns as f64 / 1e9,
+                *last_ns as f64 / 1e9
+            ),
+        }
+    }
+}
+
+impl TfBuffer {
+    /// An empty tree.
+    pub fn new(params: TfParams) -> Self {
+        TfBuffer {
+            params,
+            edges: HashMap::new(),
+        }
+    }
+
+    /// Adds the transforms of a `/tf` (`is_static` false) or `/tf_static` message.
+    pub fn insert(&mut self, message: &TFMessage, is_static: bool) {
+        for t in &message.transforms {
+            let parent = t.header.frame_id.trim_start_matches('/').to_string();
+            let child = t.child_frame_id.trim_start_matches('/').to_string();
+            let stamp = t.header.stamp.to_nanos();
+            let iso = t.transform.to_isometry();
+            let edge = self.edges.entry(child).or_insert_with(|| Edge {
+                parent: parent.clone(),
+                is_static,
+                samples: VecDeque::new(),
+            });
+            edge.parent = parent;
+            edge.is_static = is_static;
+            if is_static {
+                edge.samples.clear();
+                edge.samples.push_back((stamp, iso));
+                continue;
+            }
+            let at = edge.samples.partition_point(|(s, _)| *s <= stamp);
+            if at > 0 && edge.samples[at - 1].0 == stamp {
+                edge.samples[at - 1].1 = iso;
+            } else {
+                edge.samples.insert(at, (stamp, iso));
+            }
+            let newest = edge.samples.back().map_or(0, |s| s.0);
+            while edge.samples.len() > 2 && edge.samples[0].0 + self.params.history_ns < newest {
+                edge.samples.pop_front();
+            }
+        }
+    }
+
+    /// The frames from `frame` up to its root, `frame` first.
+    fn chain(&self, frame: &str) -> Vec<String> {
+        let mut chain = vec![frame.to_string()];
+        while let Some(edge) = self.edges.get(chain.last().unwrap()) {
+            if chain.contains(&edge.parent) || chain.len() > 256 {
+                break;
+            }
+            chain.push(edge.parent.clone());
+        }
+        chain
+    }
+
+    /// The root of `frame`'s tree (itself if it has no parent).
+    pub fn root_of(&self, frame: &str) -> String {
+        self.chain(frame.trim_start_matches('/'))
+            .pop()
+            .unwrap_or_default()
+    }
+
+    /// Whether every moving transform between `source` and its root has a sample at or after
+    /// `time_ns`, so that a lookup at that time interpolates rather than extrapolates.
+    pub fn covers(&self, source: &str, time_ns: u64) -> bool {
+        let chain = self.chain(source.trim_start_matches('/'));
+        if chain.len() < 2 {
+            return false;
+        }
+        chain[..chain.len() - 1].iter().all(|child| {
+            let edge = &self.edges[child];
+            edge.is_static || edge.samples.back().is_some_and(|s| s.0 >= time_ns)
+        })
+    }
+
+    fn parent_from_child(
+        &self,
+        child: &str,
+        edge: &Edge,
+        time_ns: u64,
+    ) -> Result<Isometry, LookupError> {
+        if edge.is_static {
+            return Ok(edge.samples[0].1);
+        }
+        let (first, last) = (edge.samples[0], *edge.samples.back().unwrap());
+        let out_of_range = || LookupError::OutOfRange {
+            parent: edge.parent.clone(),
+            child: child.to_string(),
+            time_ns,
+            first_ns: first.0,
+            last_ns: last.0,
+        };
+        if time_ns <= first.0 {
+            return if first.0 - time_ns <= self.params.tolerance_ns {
+                Ok(first.1)
+            } else {
+                Err(out_of_range())
+            };
+        }
+        if time_ns >= last.0 {
+            return if time_ns - last.0 <= self.params.tolerance_ns {
+                Ok(last.1)
+            } else {
+                Err(out_of_range())
+            };
+        }
+        let after = edge.samples.partition_point(|(s, _)| *s < time_ns);
+        let (t0, a) = edge.samples[after - 1];
+        let (t1, b) = edge.samples[after];
+        let f = (time_ns - t0) as f64 / (t1 - t0) as f64;
+        Ok(a.lerp_slerp(&b, f))
+    }
+
+    /// `root_from_frame` at `time_ns`, and the root's name.
+    fn root_from(&self, frame: &str, time_ns: u64) -> Result<(String, Isometry), LookupError> {
+        let chain = self.chain(frame);
+        let mut root_from_frame = Isometry::identity();
+        for child in chain[..chain.len() - 1].iter().rev() {
+            let edge = &self.edges[child];
+            root_from_frame *= self.parent_from_child(child, edge, time_ns)?;
+        }
+        Ok((chain.last().unwrap().clone(), root_from_frame))
+    }
+
+    /// `target_from_source` at `time_ns`.
+    pub fn lookup(
+        &self,
+        target: &str,
+        source: &str,
+        time_ns: u64,
+    ) -> Result<Isometry, LookupError> {
+        let (target, source) = (
+            target.trim_start_matches('/'),
+            source.trim_start_matches('/'),
+        );
+        if target == source {
+            return Ok(Isometry::identity());
+        }
+        if !self.edges.contains_key(source) && !self.edges.values().any(|e| e.parent == source) {
+            return Err(LookupError::UnknownFrame(source.to_string()));
+        }
+        let (root_s, root_from_source) = self.root_from(source, time_ns)?;
+        let (root_t, root_from_target) = self.root_from(target, time_ns)?;
+        if root_s != root_t {
+            return Err(LookupError::NotConnected {
+                target: target.into(),
+                source: source.into(),
+            });
+        }
+        Ok(root_from_target.inverse() * root_from_source)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::math::{Translation3, UnitQuaternion, Vector3};
+    use crate::ros2::{Header, Time, TransformStamped};
+
+    fn tf(parent: &str, child: &str, ns: u64, iso: Isometry) -> TFMessage {
+        TFMessage {
+            transforms: vec![TransformStamped {
+                header: Header {
+                    stamp: Time::from_nanos(ns),
+                    frame_id: parent.into(),
+                },
+                child_frame_id: child.into(),
+                transform: (&iso).into(),
+            }],
+        }
+    }
+
+    fn at(x: f64, yaw: f64) -> Isometry {
+        Isometry::from_parts(
+            Translation3::new(x, 0.0, 0.0),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+        )
+    }
+
+    #[test]
+    fn a_chain_through_a_static_transform_interpolates_between_samples() {
+        let mut buffer = TfBuffer::new(TfParams::default());
+        buffer.insert(&tf("world", "base", 1_000_000_000, at(0.0, 0.0)), false);
+        buffer.insert(&tf("world", "base", 2_000_000_000, at(10.0, 1.0)), false);
+        buffer.insert(
+            &tf("base", "lidar", 0, Isometry::translation(0.0, 0.0, 2.0)),
+            true,
+        );
+        let world_from_lidar = buffer.lookup("world", "lidar", 1_500_000_000).unwrap();
+        let t = world_from_lidar.translation.vector;
+        assert!((t - Vector3::new(5.0, 0.0, 2.0)).norm() < 1e-12, "{t}");
+        assert!((world_from_lidar.rotation.angle() - 0.5).abs() < 1e-12);
+        assert!(buffer.covers("lidar", 2_000_000_000));
+        assert!(!buffer.covers("lidar", 2_000_000_001));
+        assert_eq!(buffer.root_of("lidar"), "world");
+    }
+
+    #[test]
+    fn a_time_outside_the_samples_beyond_the_tolerance_is_an_error() {
+        let mut buffer = TfBuffer::new(TfParams::default());
+        buffer.insert(&tf("world", "lidar", 1_000_000_000, at(0.0, 0.0)), false);
+        assert!(buffer.lookup("world", "lidar", 1_040_000_000).is_ok());
+        let err = buffer.lookup("world", "lidar", 1_100_000_000).unwrap_err();
+        assert!(err.to_string().contains("outside its samples"), "{err}");
+    }
+
+    #[test]
+    fn an_unknown_or_unconnected_frame_is_named() {
+        let mut buffer = TfBuffer::new(TfParams::default());
+        buffer.insert(&tf("map", "a", 0, at(0.0, 0.0)), true);
+        assert_eq!(
+            buffer.lookup("world", "lidar", 0).unwrap_err(),
+            LookupError::UnknownFrame("lidar".into())
+        );
+        assert!(matches!(
+            buffer.lookup("world", "a", 0),
+            Err(LookupError::NotConnected { .. })
+        ));
+    }
+}
