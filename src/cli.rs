@@ -439,40 +439,60 @@ fn run_demo(args: DemoArgs) -> Result<ExitCode> {
     if args.shape.scans == 0 {
         bail!("--scans must be at least 1");
     }
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
     let seq_dir = args.out.join("sequence");
     let synth = synthesize(&seq_dir, &args.shape, false)?;
-    println!(
-        "1. generated {} scans ({} points) in {}",
-        synth.scans,
-        synth.points,
-        seq_dir.display()
-    );
+    println!("1. generated {} scans ({} points) in {}", synth.scans, synth.points, seq_dir.display());
 
     let log = args.out.join("demo.mcap");
+    let default_log = || LogFlags {
+        compression: Compression::Zstd,
+        compression_level: 0,
+        chunk_size: WriterParams::default().chunk_size,
+    };
     let convert_args = ConvertArgs {
         sequence: seq_dir,
         output: log.clone(),
         poses: None,
         start_time: None,
-        log: LogFlags {
-            compression: Compression::Zstd,
-            compression_level: 0,
-            chunk_size: WriterParams::default().chunk_size,
-        },
-        out: OutputFlags {
-            quiet: false,
-            json: false,
-        },
+        log: default_log(),
+        out: OutputFlags { quiet: false, json: false },
     };
     let summary = convert_sequence(&convert_args)?;
     print!("2. ");
     print_convert_summary(&summary, &convert_args.out)?;
-    println!(
-        "\nOpen it in Foxglove (File > Open local file), or with Rerun: rerun {}",
-        log.display()
-    );
-    println!("Inspect it: scanmap info {}", log.display());
+
+    let processed = args.out.join("demo-processed.mcap");
+    let pictures = args.out.join("pictures");
+    if pictures.exists() {
+        std::fs::remove_dir_all(&pictures).with_context(|| format!("cannot clear {}", pictures.display()))?;
+    }
+    let process_args = ProcessArgs {
+        input: log.clone(),
+        output: processed.clone(),
+        cloud_topic: None,
+        world_frame: None,
+        resolution: 0.2,
+        extent: 80.0,
+        windows: vec![5, 10, 15],
+        method: Method::Raycast,
+        map_every: 10,
+        voxel: 0.2,
+        png_dir: Some(pictures.clone()),
+        strict: false,
+        log: default_log(),
+        out: OutputFlags { quiet: false, json: false },
+    };
+    let summary = process_log(&process_args)?;
+    print!("3. ");
+    print_process_summary(&summary, &process_args.out)?;
+
+    println!();
+    println!("The map:         {}", pictures.join("map.png").display());
+    println!("For nav2:        {} + map.pgm", pictures.join("map.yaml").display());
+    println!("The cloud, top:  {}", pictures.join("map_points_top.png").display());
+    println!("Every grid:      {}/grid_*.png", pictures.display());
+    println!("Open the logs in Foxglove (File > Open local file), or with Rerun: rerun {}", processed.display());
+    println!("Inspect them:    scanmap info {}", processed.display());
     Ok(ExitCode::SUCCESS)
 }

@@ -147,14 +147,20 @@ impl TfBuffer {
             .unwrap_or_default()
     }
 
-    /// Whether every moving transform between `source` and its root has a sample at or after
-    /// `time_ns`, so that a lookup at that time interpolates rather than extrapolates.
-    pub fn covers(&self, source: &str, time_ns: u64) -> bool {
+    /// Whether `frame` appears in the tree, as a child or a parent.
+    pub fn has_frame(&self, frame: &str) -> bool {
+        self.edges.contains_key(frame) || self.edges.values().any(|e| e.parent == frame)
+    }
+
+    /// Whether `target` is an ancestor of `source` and every moving transform between them has
+    /// a sample at or after `time_ns`, so that a lookup at that time interpolates rather than
+    /// extrapolates.
+    pub fn covers(&self, source: &str, target: &str, time_ns: u64) -> bool {
         let chain = self.chain(source.trim_start_matches('/'));
-        if chain.len() < 2 {
+        let Some(depth) = chain.iter().position(|f| f == target.trim_start_matches('/')) else {
             return false;
-        }
-        chain[..chain.len() - 1].iter().all(|child| {
+        };
+        chain[..depth].iter().all(|child| {
             let edge = &self.edges[child];
             edge.is_static || edge.samples.back().is_some_and(|s| s.0 >= time_ns)
         })
@@ -223,7 +229,7 @@ impl TfBuffer {
         if target == source {
             return Ok(Isometry::identity());
         }
-        if !self.edges.contains_key(source) && !self.edges.values().any(|e| e.parent == source) {
+        if !self.has_frame(source) {
             return Err(LookupError::UnknownFrame(source.to_string()));
         }
         let (root_s, root_from_source) = self.root_from(source, time_ns)?;
@@ -277,8 +283,9 @@ mod tests {
         let t = world_from_lidar.translation.vector;
         assert!((t - Vector3::new(5.0, 0.0, 2.0)).norm() < 1e-12, "{t}");
         assert!((world_from_lidar.rotation.angle() - 0.5).abs() < 1e-12);
-        assert!(buffer.covers("lidar", 2_000_000_000));
-        assert!(!buffer.covers("lidar", 2_000_000_001));
+        assert!(buffer.covers("lidar", "world", 2_000_000_000));
+        assert!(!buffer.covers("lidar", "world", 2_000_000_001));
+        assert!(!buffer.covers("lidar", "map", 0), "map is not an ancestor");
         assert_eq!(buffer.root_of("lidar"), "world");
     }
 

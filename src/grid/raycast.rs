@@ -3,9 +3,11 @@
 //! Returns are classed by their height above the local ground: below `obstacle_min_height`
 //! ground, up to `obstacle_max_height` obstacle, above that overhang (ignored as a hit). A 2D
 //! ray from the sensor to each return clears a cell only where the ray's height there lies in
-//! the obstacle band above that cell's ground: a beam that ends on a wall 10 m up has flown
-//! over the car in between and says nothing about it. An obstacle end cell gets a hit, a ground
-//! end cell a miss; a hit wins over a miss in the same scan, and each cell is updated at most
+//! the low part of the obstacle band, `obstacle_min_height..clear_max_height` above that cell's
+//! ground: a beam that ends on a wall 10 m up has flown over the car in between and says
+//! nothing about it, and neither does a beam skimming a 1.5 m car roof at 1.8 m, which a band
+//! reaching up to the sensor's height would let carve the car away. An obstacle end cell gets
+//! a hit, a ground end cell a miss; a hit wins over a miss in the same scan, and each cell is updated at most
 //! once per scan. Returns are first deduplicated by end cell and height step, so the cost grows
 //! with cells, not points.
 
@@ -28,6 +30,10 @@ pub struct RaycastParams {
     pub obstacle_min_height: f64,
     /// Returns more than this above the local ground are overhangs, in m. Default 2.0.
     pub obstacle_max_height: f64,
+    /// A ray clears a cell only where it passes between `obstacle_min_height` and this above
+    /// the cell's ground, in m: below the roofs of the cars it must not carve, and below the
+    /// sensor. Default 1.0.
+    pub clear_max_height: f64,
     /// Rays are traced at most this far (horizontally); farther returns only clear up to it,
     /// in m. Default: half the grid extent.
     pub max_range: Option<f64>,
@@ -44,6 +50,7 @@ impl Default for RaycastParams {
         RaycastParams {
             obstacle_min_height: 0.3,
             obstacle_max_height: 2.0,
+            clear_max_height: 1.0,
             max_range: None,
             ground_cell: 1.0,
             ground_radius: 2,
@@ -158,6 +165,25 @@ impl Ground {
         }
     }
 
+    /// The ground height under each cell of `window`, row-major.
+    pub fn on_window(&self, window: &GridWindow) -> Vec<f32> {
+        let ratio = self.resolution / window.resolution;
+        let coarse = |c: i64, o: i64| ((c as f64 + 0.5) / ratio).floor() as i64 - o;
+        let columns: Vec<i64> = (0..window.width as i64)
+            .map(|i| coarse(window.origin.0 + i, self.origin.0))
+            .collect();
+        let mut out = Vec::with_capacity(window.len());
+        for j in 0..window.height as i64 {
+            let cj = coarse(window.origin.1 + j, self.origin.1);
+            for &ci in &columns {
+                let inside = ci >= 0 && cj >= 0 && (ci as usize) < self.width && (cj as usize) < self.height;
+                let z = if inside { self.z[cj as usize * self.width + ci as usize] } else { f32::NAN };
+                out.push(if z.is_nan() { self.fallback } else { z });
+            }
+        }
+        out
+    }
+
     /// The ground height under world point `(x, y)`.
     pub fn at(&self, x: f64, y: f64) -> f32 {
         let (i, j) = cell_of(x, y, self.resolution);
@@ -170,6 +196,21 @@ impl Ground {
         }
         self.fallback
     }
+}
+
+/// The part `t0..t1` of `0..1` where a ray from height `z0` to `z1` lies between `lo` and
+/// `hi`, if any.
+fn band_stretch(z0: f32, z1: f32, lo: f32, hi: f32) -> Option<(f32, f32)> {
+    if lo > hi {
+        return None;
+    }
+    let dz = z1 - z0;
+    if dz.abs() < 1e-6 {
+        return (z0 >= lo && z0 <= hi).then_some((0.0, 1.0));
+    }
+    let (a, b) = ((lo - z0) / dz, (hi - z0) / dz);
+    let (t0, t1) = (a.min(b).max(0.0), a.max(b).min(1.0));
+    (t0 < t1).then_some((t0, t1))
 }
 
 /// What a deduplicated ray does at its end.
@@ -252,36 +293,42 @@ pub fn scan_evidence(
         params.obstacle_min_height as f32,
         params.obstacle_max_height as f32,
     );
+    let clear_max = params.clear_max_height.min(params.obstacle_max_height) as f32;
+
+    let ground_cells = ground.on_window(window);
+    let (g_lo, g_hi) = ground_cells
+        .iter()
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &g| (lo.min(g), hi.max(g)));
 
     // Deduplicate: one ray per (end cell, height step, end kind).
     let mut rays: Vec<u64> = points
         .iter()
         .filter_map(|p| {
             let (dx, dy) = (p[0] as f64 - sensor.x, p[1] as f64 - sensor.y);
-            let r = dx.hypot(dy);
-            let (x, y, z, end) = if r > max_range {
+            let r = (dx * dx + dy * dy).sqrt();
+            let (x, y, z, truncated) = if r > max_range {
                 let f = max_range / r;
-                (
-                    sensor.x + dx * f,
-                    sensor.y + dy * f,
-                    sensor.z + (p[2] as f64 - sensor.z) * f,
-                    End::Nothing,
-                )
+                let z = sensor.z + (p[2] as f64 - sensor.z) * f;
+                (sensor.x + dx * f, sensor.y + dy * f, z, true)
             } else {
-                let above = p[2] - ground.at(p[0] as f64, p[1] as f64);
-                let end = if above < h_min {
+                (p[0] as f64, p[1] as f64, p[2] as f64, false)
+            };
+            let index = window.index(cell_of(x, y, res))?;
+            let end = if truncated {
+                End::Nothing
+            } else {
+                let above = p[2] - ground_cells[index];
+                if above < h_min {
                     End::Ground
                 } else if above <= h_max {
                     End::Obstacle
                 } else {
                     End::Nothing
-                };
-                (p[0] as f64, p[1] as f64, p[2] as f64, end)
+                }
             };
-            let index = window.index(cell_of(x, y, res))? as u64;
             let zq =
                 ((z / params.height_step).round() as i64).clamp(-(1 << 20), 1 << 20) + (1 << 20);
-            Some(index << 24 | (zq as u64) << 2 | end as u64)
+            Some((index as u64) << 24 | (zq as u64) << 2 | end as u64)
         })
         .collect();
     rays.sort_unstable();
@@ -309,21 +356,32 @@ pub fn scan_evidence(
                     (end_cell.0 - window.origin.0) as f64 + 0.5,
                     (end_cell.1 - window.origin.1) as f64 + 0.5,
                 );
-                let rising = z_end > sz;
-                trace(su, sv, eu, ev, |i, j, t| {
+                // Only the stretch where the ray can be in the clearing band anywhere in the
+                // window is traced; each cell then checks its own ground.
+                let Some((t0, t1)) = band_stretch(sz, z_end, g_lo + h_min, g_hi + clear_max)
+                else {
+                    continue;
+                };
+                let cells = (eu - su).abs() + (ev - sv).abs();
+                let t1 = (t1 as f64 + 1.5 / cells.max(1.0)).min(1.0);
+                let t0 = t0 as f64;
+                let (u0, v0) = (su + t0 * (eu - su), sv + t0 * (ev - sv));
+                let (u1, v1) = (su + t1 * (eu - su), sv + t1 * (ev - sv));
+                let (end_i, end_j) = (eu.floor() as i64, ev.floor() as i64);
+                trace(u0, v0, u1, v1, |i, j, t| {
                     if i < 0 || j < 0 || i as usize >= window.width || j as usize >= window.height {
                         return true;
                     }
+                    if (i, j) == (end_i, end_j) {
+                        return false;
+                    }
                     let k = j as usize * window.width + i as usize;
-                    let (x, y) = (
-                        (i + window.origin.0) as f64 * res + 0.5 * res,
-                        (j + window.origin.1) as f64 * res + 0.5 * res,
-                    );
-                    let above = sz + t as f32 * (z_end - sz) - ground.at(x, y);
-                    if above >= h_min && above <= h_max {
+                    let t = (t0 + t * (t1 - t0)) as f32;
+                    let above = sz + t * (z_end - sz) - ground_cells[k];
+                    if above >= h_min && above <= clear_max {
                         marks[k] = MISS;
                     }
-                    !(rising && above > h_max)
+                    true
                 });
             }
             marks
@@ -431,11 +489,7 @@ mod tests {
             0,
             "a ray high above a cell does not clear it"
         );
-        assert_eq!(
-            at(1.2, 0.5),
-            MISS,
-            "near the sensor the same ray is in the band"
-        );
+        assert_eq!(at(4.5, 0.1), MISS, "ground seen beyond is cleared on the way");
         assert_eq!(at(20.1, 8.4), 0, "an overhang is not a hit");
     }
 }

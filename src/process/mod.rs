@@ -192,6 +192,7 @@ fn choose_cloud_topic(
     let mut clouds: Vec<&str> = summary
         .channels
         .values()
+        .filter(|c| !c.topic.starts_with(names::PROCESS_PREFIX))
         .filter(|c| {
             c.schema
                 .as_ref()
@@ -490,15 +491,19 @@ impl Run<'_> {
         Ok(())
     }
 
-    /// Maps the waiting clouds whose pose can be looked up (all of them at the end).
+    /// Maps the waiting clouds whose pose can be looked up (all of them at the end), in order.
+    /// A cloud waits until TF reaches from its frame to the world frame and past its stamp, or
+    /// until the log is `tf_wait_ns` past it.
     fn drain(&mut self, at_end: bool, events: &mut dyn FnMut(Event)) -> Result<()> {
         while let Some(front) = self.pending.front() {
             let stamp = front.stamp.to_nanos();
-            let ready = at_end
-                || self.world_frame.as_deref() == Some(front.frame.as_str())
-                || self.tf.covers(&front.frame, stamp)
-                || self.last_log_time > front.log_time.saturating_add(self.params.tf_wait_ns);
-            if !ready {
+            let forced = at_end || self.last_log_time > front.log_time.saturating_add(self.params.tf_wait_ns);
+            let world = self
+                .world_frame
+                .clone()
+                .or_else(|| self.tf.has_frame(WORLD_FRAME).then(|| WORLD_FRAME.to_string()));
+            let posable = world.is_some_and(|w| w == front.frame || self.tf.covers(&front.frame, &w, stamp));
+            if !(forced || posable) {
                 return Ok(());
             }
             let cloud = self.pending.pop_front().expect("front exists");
@@ -507,21 +512,18 @@ impl Run<'_> {
         Ok(())
     }
 
+    /// The world frame, decided at the first cloud mapped: `--world-frame`, else `world` if TF
+    /// has it, else the root of the cloud's TF tree (with a warning).
     fn world_frame_for(&mut self, frame: &str, events: &mut dyn FnMut(Event)) -> String {
         if let Some(world) = &self.world_frame {
             return world.clone();
         }
-        let root = self.tf.root_of(frame);
-        let world = if root == WORLD_FRAME
-            || self.tf.lookup(WORLD_FRAME, frame, 0).is_ok()
-            || root == frame
-        {
+        let world = if self.tf.has_frame(WORLD_FRAME) || !self.tf.has_frame(frame) {
             WORLD_FRAME.to_string()
         } else {
+            let root = self.tf.root_of(frame);
             self.warn(
-                format!(
-                    "no frame {WORLD_FRAME:?} in TF; using the root frame {root:?} as the world"
-                ),
+                format!("no frame {WORLD_FRAME:?} in TF; using the root frame {root:?} as the world"),
                 events,
             );
             root
