@@ -439,10 +439,16 @@ fn run_demo(args: DemoArgs) -> Result<ExitCode> {
     if args.shape.scans == 0 {
         bail!("--scans must be at least 1");
     }
-    std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
     let seq_dir = args.out.join("sequence");
     let synth = synthesize(&seq_dir, &args.shape, false)?;
-    println!("1. generated {} scans ({} points) in {}", synth.scans, synth.points, seq_dir.display());
+    println!(
+        "1. generated {} scans ({} points) in {}",
+        synth.scans,
+        synth.points,
+        seq_dir.display()
+    );
 
     let log = args.out.join("demo.mcap");
     let default_log = || LogFlags {
@@ -456,7 +462,10 @@ fn run_demo(args: DemoArgs) -> Result<ExitCode> {
         poses: None,
         start_time: None,
         log: default_log(),
-        out: OutputFlags { quiet: false, json: false },
+        out: OutputFlags {
+            quiet: false,
+            json: false,
+        },
     };
     let summary = convert_sequence(&convert_args)?;
     print!("2. ");
@@ -465,7 +474,8 @@ fn run_demo(args: DemoArgs) -> Result<ExitCode> {
     let processed = args.out.join("demo-processed.mcap");
     let pictures = args.out.join("pictures");
     if pictures.exists() {
-        std::fs::remove_dir_all(&pictures).with_context(|| format!("cannot clear {}", pictures.display()))?;
+        std::fs::remove_dir_all(&pictures)
+            .with_context(|| format!("cannot clear {}", pictures.display()))?;
     }
     let process_args = ProcessArgs {
         input: log.clone(),
@@ -481,7 +491,10 @@ fn run_demo(args: DemoArgs) -> Result<ExitCode> {
         png_dir: Some(pictures.clone()),
         strict: false,
         log: default_log(),
-        out: OutputFlags { quiet: false, json: false },
+        out: OutputFlags {
+            quiet: false,
+            json: false,
+        },
     };
     let summary = process_log(&process_args)?;
     print!("3. ");
@@ -489,10 +502,19 @@ fn run_demo(args: DemoArgs) -> Result<ExitCode> {
 
     println!();
     println!("The map:         {}", pictures.join("map.png").display());
-    println!("For nav2:        {} + map.pgm", pictures.join("map.yaml").display());
-    println!("The cloud, top:  {}", pictures.join("map_points_top.png").display());
+    println!(
+        "For nav2:        {} + map.pgm",
+        pictures.join("map.yaml").display()
+    );
+    println!(
+        "The cloud, top:  {}",
+        pictures.join("map_points_top.png").display()
+    );
     println!("Every grid:      {}/grid_*.png", pictures.display());
-    println!("Open the logs in Foxglove (File > Open local file), or with Rerun: rerun {}", processed.display());
+    println!(
+        "Open the logs in Foxglove (File > Open local file), or with Rerun: rerun {}",
+        processed.display()
+    );
     println!("Inspect them:    scanmap info {}", processed.display());
     Ok(ExitCode::SUCCESS)
 }

@@ -157,7 +157,10 @@ impl TfBuffer {
     /// extrapolates.
     pub fn covers(&self, source: &str, target: &str, time_ns: u64) -> bool {
         let chain = self.chain(source.trim_start_matches('/'));
-        let Some(depth) = chain.iter().position(|f| f == target.trim_start_matches('/')) else {
+        let Some(depth) = chain
+            .iter()
+            .position(|f| f == target.trim_start_matches('/'))
+        else {
             return false;
         };
         chain[..depth].iter().all(|child| {

@@ -268,19 +268,47 @@ fn a_processed_log_decodes_with_mcap_ros2() {
     let log = dir.path().join("in.mcap");
     run_ok(&["convert", s(&seq), "-o", s(&log), "-q"]);
     let out = dir.path().join("out.mcap");
-    run_ok(&["process", s(&log), "-o", s(&out), "-q", "--windows", "5", "--map-every", "5"]);
+    run_ok(&[
+        "process",
+        s(&log),
+        "-o",
+        s(&out),
+        "-q",
+        "--windows",
+        "5",
+        "--map-every",
+        "5",
+    ]);
     let lines = run_python(&python, "decode_to_json.py", &[s(&out)]);
-    let decoded: Vec<serde_json::Value> = lines.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
-    let on = |t: &str| decoded.iter().filter(|d| d["topic"] == t).collect::<Vec<_>>();
+    let decoded: Vec<serde_json::Value> = lines
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let on = |t: &str| {
+        decoded
+            .iter()
+            .filter(|d| d["topic"] == t)
+            .collect::<Vec<_>>()
+    };
     assert_eq!(on("/kitti/velodyne_points").len(), 12);
     assert_eq!(on("/scanmap/points_world").len(), 12);
     assert_eq!(on("/scanmap/grid/window_5").len(), 8);
-    assert_eq!(on("/scanmap/grid/map").len(), 3, "after scans 5, 10 and the last");
+    assert_eq!(
+        on("/scanmap/grid/map").len(),
+        3,
+        "after scans 5, 10 and the last"
+    );
     let grid = &on("/scanmap/grid/scan")[3]["message"];
-    let (w, h) = (grid["info"]["width"].as_u64().unwrap(), grid["info"]["height"].as_u64().unwrap());
+    let (w, h) = (
+        grid["info"]["width"].as_u64().unwrap(),
+        grid["info"]["height"].as_u64().unwrap(),
+    );
     assert_eq!(grid["data"].as_array().unwrap().len() as u64, w * h);
     assert_eq!(grid["header"]["frame_id"], "world");
     let path = &on("/scanmap/trajectory").last().unwrap()["message"];
     assert_eq!(path["poses"].as_array().unwrap().len(), 12);
-    assert_eq!(on("/scanmap/grid/scan")[0]["schema"], "nav_msgs/msg/OccupancyGrid");
+    assert_eq!(
+        on("/scanmap/grid/scan")[0]["schema"],
+        "nav_msgs/msg/OccupancyGrid"
+    );
 }

@@ -442,11 +442,23 @@ fn the_real_kitti_excerpt_maps_where_the_height_count_sees_obstacles() {
     let Some(kitti) = kitti_sample() else { return };
     let dir = tempfile::tempdir().unwrap();
     let log = dir.path().join("k.mcap");
-    run_ok(&["convert", s(&kitti.join("sequences/00")), "-o", s(&log), "-q"]);
+    run_ok(&[
+        "convert",
+        s(&kitti.join("sequences/00")),
+        "-o",
+        s(&log),
+        "-q",
+    ]);
     let final_map = |method: &str| {
         let out = dir.path().join(format!("{method}.mcap"));
         let summary: serde_json::Value = serde_json::from_str(&run_ok(&[
-            "process", s(&log), "-o", s(&out), "--json", "--method", method,
+            "process",
+            s(&log),
+            "-o",
+            s(&out),
+            "--json",
+            "--method",
+            method,
         ]))
         .unwrap();
         assert_eq!(summary["scans"], 6);
@@ -454,20 +466,41 @@ fn the_real_kitti_excerpt_maps_where_the_height_count_sees_obstacles() {
         let map: OccupancyGrid =
             ros2::cdr::decode(&on(&output, "/scanmap/grid/map").last().unwrap().2, "map").unwrap();
         let res = map.info.resolution as f64;
-        let origin = cell_of(map.info.origin.position.x + 1e-6, map.info.origin.position.y + 1e-6, res);
-        let window = GridWindow { resolution: res, origin, width: map.info.width as usize, height: map.info.height as usize };
+        let origin = cell_of(
+            map.info.origin.position.x + 1e-6,
+            map.info.origin.position.y + 1e-6,
+            res,
+        );
+        let window = GridWindow {
+            resolution: res,
+            origin,
+            width: map.info.width as usize,
+            height: map.info.height as usize,
+        };
         (window, map.data)
     };
     let (rw, raycast) = final_map("raycast");
     let (hw, height) = final_map("height-count");
     let occupied_in_height = |c: (i64, i64)| {
-        (-1..=1).any(|di| (-1..=1).any(|dj| hw.index((c.0 + di, c.1 + dj)).is_some_and(|k| height[k] == 100)))
+        (-1..=1).any(|di| {
+            (-1..=1).any(|dj| {
+                hw.index((c.0 + di, c.1 + dj))
+                    .is_some_and(|k| height[k] == 100)
+            })
+        })
     };
-    let occupied: Vec<_> = (0..rw.len()).filter(|&k| raycast[k] > 50).map(|k| rw.cell(k)).collect();
-    let agree = occupied.iter().filter(|&&c| occupied_in_height(c)).count() as f64 / occupied.len() as f64;
+    let occupied: Vec<_> = (0..rw.len())
+        .filter(|&k| raycast[k] > 50)
+        .map(|k| rw.cell(k))
+        .collect();
+    let agree =
+        occupied.iter().filter(|&&c| occupied_in_height(c)).count() as f64 / occupied.len() as f64;
     let free = raycast.iter().filter(|&&v| (0..50).contains(&v)).count();
     let known = raycast.iter().filter(|&&v| v >= 0).count() as f64 / raycast.len() as f64;
-    eprintln!("KITTI: {} occupied, {free} free, {known:.3} known; {agree:.3} of occupied cells agree with the height count", occupied.len());
+    eprintln!(
+        "KITTI: {} occupied, {free} free, {known:.3} known; {agree:.3} of occupied cells agree with the height count",
+        occupied.len()
+    );
     assert!(occupied.len() > 1000, "{} occupied cells", occupied.len());
     assert!(free > 5 * occupied.len(), "{free} free cells");
     assert!(agree > 0.8, "{agree}");

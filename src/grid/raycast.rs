@@ -176,8 +176,13 @@ impl Ground {
         for j in 0..window.height as i64 {
             let cj = coarse(window.origin.1 + j, self.origin.1);
             for &ci in &columns {
-                let inside = ci >= 0 && cj >= 0 && (ci as usize) < self.width && (cj as usize) < self.height;
-                let z = if inside { self.z[cj as usize * self.width + ci as usize] } else { f32::NAN };
+                let inside =
+                    ci >= 0 && cj >= 0 && (ci as usize) < self.width && (cj as usize) < self.height;
+                let z = if inside {
+                    self.z[cj as usize * self.width + ci as usize]
+                } else {
+                    f32::NAN
+                };
                 out.push(if z.is_nan() { self.fallback } else { z });
             }
         }
@@ -298,7 +303,9 @@ pub fn scan_evidence(
     let ground_cells = ground.on_window(window);
     let (g_lo, g_hi) = ground_cells
         .iter()
-        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &g| (lo.min(g), hi.max(g)));
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &g| {
+            (lo.min(g), hi.max(g))
+        });
 
     // Deduplicate: one ray per (end cell, height step, end kind).
     let mut rays: Vec<u64> = points
@@ -358,8 +365,7 @@ pub fn scan_evidence(
                 );
                 // Only the stretch where the ray can be in the clearing band anywhere in the
                 // window is traced; each cell then checks its own ground.
-                let Some((t0, t1)) = band_stretch(sz, z_end, g_lo + h_min, g_hi + clear_max)
-                else {
+                let Some((t0, t1)) = band_stretch(sz, z_end, g_lo + h_min, g_hi + clear_max) else {
                     continue;
                 };
                 let cells = (eu - su).abs() + (ev - sv).abs();
@@ -489,7 +495,11 @@ mod tests {
             0,
             "a ray high above a cell does not clear it"
         );
-        assert_eq!(at(4.5, 0.1), MISS, "ground seen beyond is cleared on the way");
+        assert_eq!(
+            at(4.5, 0.1),
+            MISS,
+            "ground seen beyond is cleared on the way"
+        );
         assert_eq!(at(20.1, 8.4), 0, "an overhang is not a hit");
     }
 }

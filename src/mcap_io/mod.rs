@@ -6,5 +6,5 @@ mod reader;
 mod writer;
 
 pub use info::{ChannelInfo, ChunkInfo, LogInfo, log_info};
-pub use reader::{InputMessage, LogReader};
+pub use reader::{InputMessage, LogEvent, LogReader, RawChunk};
 pub use writer::{Compression, LogWriter, WriterParams};

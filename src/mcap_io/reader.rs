@@ -23,6 +23,26 @@ pub struct InputMessage<'a> {
     pub data: &'a [u8],
 }
 
+/// What [`LogReader::for_each`] sees.
+#[derive(Debug, Clone, Copy)]
+pub enum LogEvent<'a> {
+    /// A chunk, as it is first read.
+    Chunk(RawChunk<'a>),
+    /// A message.
+    Message(InputMessage<'a>),
+}
+
+/// A chunk of the input as stored: for copying without decompressing.
+#[derive(Debug, Clone, Copy)]
+pub struct RawChunk<'a> {
+    /// Its entry in the summary.
+    pub index: &'a mcap::records::ChunkIndex,
+    /// The chunk record, opcode included.
+    pub record: &'a [u8],
+    /// The message index records that follow it.
+    pub message_indexes: &'a [u8],
+}
+
 /// An MCAP log held in memory (usually memory-mapped), with its summary.
 pub struct LogReader<'a> {
     bytes: &'a [u8],
@@ -62,16 +82,39 @@ impl<'a> LogReader<'a> {
         &self,
         mut visit: impl FnMut(InputMessage<'_>) -> Result<()>,
     ) -> Result<()> {
+        self.for_each(|event| match event {
+            LogEvent::Message(m) => visit(m),
+            LogEvent::Chunk(_) => Ok(()),
+        })
+    }
+
+    /// Whether the log has chunk indexes, so that [`for_each`](Self::for_each) sees every
+    /// chunk.
+    pub fn has_chunk_indexes(&self) -> bool {
+        !self.summary.chunk_indexes.is_empty()
+    }
+
+    /// Calls `visit` with every message in log-time order, and with each chunk as it is first
+    /// read (before its messages).
+    pub fn for_each(&self, mut visit: impl FnMut(LogEvent<'_>) -> Result<()>) -> Result<()> {
         if self.summary.chunk_indexes.is_empty() {
-            return self.for_each_in_file_order(visit);
+            return self.for_each_in_file_order(|m| visit(LogEvent::Message(m)));
         }
         let fail = |e| Error::mcap(&self.path, e);
         let mut reader = IndexedReader::new(&self.summary).map_err(fail)?;
         while let Some(event) = reader.next_event() {
             match event.map_err(fail)? {
                 IndexedReadEvent::ReadChunkRequest { offset, length } => {
+                    if let Some(index) = self
+                        .summary
+                        .chunk_indexes
+                        .iter()
+                        .find(|c| c.compressed_data_offset().ok() == Some(offset))
+                    {
+                        visit(LogEvent::Chunk(self.raw_chunk(index)?))?;
+                    }
                     let start = offset as usize;
-                    let chunk = start
+                    let data = start
                         .checked_add(length)
                         .and_then(|end| self.bytes.get(start..end))
                         .ok_or_else(|| Error::Log {
@@ -81,7 +124,7 @@ impl<'a> LogReader<'a> {
                             ),
                         })?;
                     reader
-                        .insert_chunk_record_data(offset, chunk)
+                        .insert_chunk_record_data(offset, data)
                         .map_err(fail)?;
                 }
                 IndexedReadEvent::Message { header, data } => {
@@ -96,17 +139,41 @@ impl<'a> LogReader<'a> {
                                     header.log_time, header.channel_id
                                 ),
                             })?;
-                    visit(InputMessage {
+                    visit(LogEvent::Message(InputMessage {
                         channel,
                         sequence: header.sequence,
                         log_time: header.log_time,
                         publish_time: header.publish_time,
                         data,
-                    })?;
+                    }))?;
                 }
             }
         }
         Ok(())
+    }
+
+    fn raw_chunk<'s>(&'s self, index: &'s mcap::records::ChunkIndex) -> Result<RawChunk<'s>> {
+        let slice = |start: u64, len: u64, what: &str| {
+            usize::try_from(start)
+                .ok()
+                .zip(usize::try_from(len).ok())
+                .and_then(|(s, l)| self.bytes.get(s..s.checked_add(l)?))
+                .ok_or_else(|| Error::Log {
+                    path: self.path.clone(),
+                    message: format!(
+                        "{what} at byte offset {start} ({len} bytes) runs past the end of the file"
+                    ),
+                })
+        };
+        Ok(RawChunk {
+            index,
+            record: slice(index.chunk_start_offset, index.chunk_length, "chunk")?,
+            message_indexes: slice(
+                index.chunk_start_offset.saturating_add(index.chunk_length),
+                index.message_index_length,
+                "message indexes",
+            )?,
+        })
     }
 
     fn for_each_in_file_order(

@@ -20,7 +20,7 @@ pub use mapper::{MapperParams, Method, ScanGrids};
 use crate::error::{Error, Result};
 use crate::grid::GridWindow;
 use crate::math::{Isometry, Point3};
-use crate::mcap_io::{InputMessage, LogReader, LogWriter, WriterParams};
+use crate::mcap_io::{InputMessage, LogEvent, LogReader, LogWriter, WriterParams};
 use crate::names::{self, WORLD_FRAME};
 use crate::pointcloud::{self, Layout, Point};
 use crate::ros2::{
@@ -289,7 +289,10 @@ pub fn process(
         .transpose()?;
     let mut log = LogWriter::create(output, &params.writer)?;
     let mut warnings = Vec::new();
-    let id_map = copy_channels(&mut log, reader.summary(), &mut warnings)?;
+    // Chunks are copied as they are, undecompressed, unless some input topics are dropped or
+    // the log has no chunk indexes.
+    let passthrough = reader.has_chunk_indexes() && !has_earlier_output(reader.summary());
+    let id_map = copy_channels(&mut log, reader.summary(), passthrough, &mut warnings)?;
     let channels = add_channels(&mut log, &params.mapper.windows)?;
     for w in &warnings {
         events(Event::Warning(w));
@@ -321,15 +324,24 @@ pub fn process(
         last_scan: None,
     };
 
-    reader.for_each_message(|message| {
+    reader.for_each(|event| {
+        let message = match event {
+            LogEvent::Chunk(chunk) if passthrough => {
+                let (index, record, indexes) = (chunk.index, chunk.record, chunk.message_indexes);
+                return run.log.write_raw_chunk(index, record, indexes);
+            }
+            LogEvent::Chunk(_) => return Ok(()),
+            LogEvent::Message(message) => message,
+        };
         if let Some(&out) = id_map.get(&message.channel.id) {
-            run.log.write_raw(
-                out,
-                message.sequence,
-                message.log_time,
-                message.publish_time,
-                message.data,
-            )?;
+            if passthrough {
+                run.log.note_copied(out, message.log_time);
+            } else {
+                let (seq, log_time, publish_time) =
+                    (message.sequence, message.log_time, message.publish_time);
+                run.log
+                    .write_raw(out, seq, log_time, publish_time, message.data)?;
+            }
             run.copied += 1;
         }
         run.last_log_time = run.last_log_time.max(message.log_time);
@@ -345,11 +357,20 @@ pub fn process(
     run.finish(output, started)
 }
 
-/// Copies the input's schemas and channels (but earlier `/scanmap/` output); returns the map
-/// from input to output channel ids.
+/// Whether the input holds topics of an earlier `process` run.
+fn has_earlier_output(summary: &mcap::Summary) -> bool {
+    summary
+        .channels
+        .values()
+        .any(|c| c.topic.starts_with(names::PROCESS_PREFIX))
+}
+
+/// Copies the input's schemas and channels (but earlier `/scanmap/` output), under their own
+/// ids if `keep_ids`; returns the map from input to output channel ids.
 fn copy_channels(
     log: &mut LogWriter,
     summary: &mcap::Summary,
+    keep_ids: bool,
     warnings: &mut Vec<String>,
 ) -> Result<BTreeMap<u16, u16>> {
     let mut ids = BTreeMap::new();
@@ -370,13 +391,17 @@ fn copy_channels(
             continue;
         }
         let schema_id = match &c.schema {
+            Some(s) if keep_ids => log.add_schema_with_id(s.id, &s.name, &s.encoding, &s.data)?,
             Some(s) => log.add_schema(&s.name, &s.encoding, &s.data),
             None => 0,
         };
-        ids.insert(
-            c.id,
-            log.add_raw_channel(&c.topic, schema_id, &c.message_encoding, &c.metadata)?,
-        );
+        let (topic, encoding, metadata) = (&c.topic, &c.message_encoding, &c.metadata);
+        let id = if keep_ids {
+            log.add_raw_channel_with_id(c.id, topic, schema_id, encoding, metadata)?
+        } else {
+            log.add_raw_channel(topic, schema_id, encoding, metadata)?
+        };
+        ids.insert(c.id, id);
     }
     Ok(ids)
 }
@@ -497,12 +522,15 @@ impl Run<'_> {
     fn drain(&mut self, at_end: bool, events: &mut dyn FnMut(Event)) -> Result<()> {
         while let Some(front) = self.pending.front() {
             let stamp = front.stamp.to_nanos();
-            let forced = at_end || self.last_log_time > front.log_time.saturating_add(self.params.tf_wait_ns);
-            let world = self
-                .world_frame
-                .clone()
-                .or_else(|| self.tf.has_frame(WORLD_FRAME).then(|| WORLD_FRAME.to_string()));
-            let posable = world.is_some_and(|w| w == front.frame || self.tf.covers(&front.frame, &w, stamp));
+            let forced = at_end
+                || self.last_log_time > front.log_time.saturating_add(self.params.tf_wait_ns);
+            let world = self.world_frame.clone().or_else(|| {
+                self.tf
+                    .has_frame(WORLD_FRAME)
+                    .then(|| WORLD_FRAME.to_string())
+            });
+            let posable =
+                world.is_some_and(|w| w == front.frame || self.tf.covers(&front.frame, &w, stamp));
             if !(forced || posable) {
                 return Ok(());
             }
@@ -518,12 +546,15 @@ impl Run<'_> {
         if let Some(world) = &self.world_frame {
             return world.clone();
         }
-        let world = if self.tf.has_frame(WORLD_FRAME) || !self.tf.has_frame(frame) {
+        let root = self.tf.root_of(frame);
+        // A frame with no parent has no pose: lookups in `world` then fail and say so.
+        let world = if self.tf.has_frame(WORLD_FRAME) || root == frame {
             WORLD_FRAME.to_string()
         } else {
-            let root = self.tf.root_of(frame);
             self.warn(
-                format!("no frame {WORLD_FRAME:?} in TF; using the root frame {root:?} as the world"),
+                format!(
+                    "no frame {WORLD_FRAME:?} in TF; using the root frame {root:?} as the world"
+                ),
                 events,
             );
             root

@@ -1,4 +1,4 @@
-"""Decode every message of a ROS 2 MCAP log with mcap + mcap-ros2-support and print them as
+"""Check a ROS 2 MCAP log's CRCs, decode every message with mcap + mcap-ros2-support and print them as
 JSON lines: {"topic", "schema", "log_time", "message"} with the message as nested dicts.
 
 usage: decode_to_json.py LOG.mcap
@@ -8,7 +8,7 @@ import base64
 import json
 import sys
 
-from mcap.reader import make_reader
+from mcap.reader import NonSeekingReader, make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 
@@ -23,6 +23,10 @@ def plain(value):
 
 
 def main():
+    # First a linear pass that checks every CRC (chunks, data section, summary).
+    with open(sys.argv[1], "rb") as f:
+        for _ in NonSeekingReader(f, validate_crcs=True).iter_messages():
+            pass
     with open(sys.argv[1], "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         for schema, channel, message, decoded in reader.iter_decoded_messages(log_time_order=True):
