@@ -150,7 +150,7 @@ impl ProcessArgs {
         if extent / resolution > 20_000.0 {
             bail!("--extent {extent} at --resolution {resolution} is more than 20000 cells a side");
         }
-        if self.windows.iter().any(|&n| n == 0) {
+        if self.windows.contains(&0) {
             bail!("--windows takes sizes of at least 1 scan");
         }
         Ok(ProcessParams {

@@ -67,25 +67,55 @@ fn ramp(t: f32) -> Rgb<u8> {
     Rgb([(r * 255.0) as u8, (g * 255.0) as u8, (b * 255.0) as u8])
 }
 
-/// `points` seen from above on `window`, each pixel coloured by the highest point in it, from
-/// `z_low` to `z_high`; black where there is none.
-pub fn top_down_image(window: &GridWindow, points: &[Point], z_low: f32, z_high: f32) -> RgbImage {
-    let mut top = vec![f32::NEG_INFINITY; window.len()];
-    for p in points {
-        let cell = crate::grid::cell_of(p[0] as f64, p[1] as f64, window.resolution);
-        if let Some(k) = window.index(cell) {
-            top[k] = top[k].max(p[2]);
+/// The highest point seen in each cell, for a picture of a cloud from above. Memory grows
+/// with the area covered, not with the points.
+#[derive(Debug, Clone)]
+pub struct TopView {
+    resolution: f64,
+    top: rustc_hash::FxHashMap<crate::grid::Cell, f32>,
+}
+
+impl TopView {
+    /// An empty view with `resolution`-metre pixels.
+    pub fn new(resolution: f64) -> Self {
+        TopView {
+            resolution,
+            top: Default::default(),
         }
     }
-    RgbImage::from_fn(window.width as u32, window.height as u32, |x, y| {
-        let row = window.height - 1 - y as usize;
-        let z = top[row * window.width + x as usize];
-        if z.is_finite() {
-            ramp((z - z_low) / (z_high - z_low).max(1e-3))
-        } else {
-            Rgb([0, 0, 0])
+
+    /// Adds world-frame points.
+    pub fn add(&mut self, points: &[Point]) {
+        for p in points {
+            let cell = crate::grid::cell_of(p[0] as f64, p[1] as f64, self.resolution);
+            let z = self.top.entry(cell).or_insert(f32::NEG_INFINITY);
+            *z = z.max(p[2]);
         }
-    })
+    }
+
+    /// The view on `window` (at the view's resolution), coloured from blue (low) to red (high)
+    /// between the 2nd and 98th percentile of the heights; black where nothing was seen.
+    pub fn image(&self, window: &GridWindow) -> RgbImage {
+        let mut heights: Vec<f32> = self.top.values().copied().collect();
+        heights.sort_by(f32::total_cmp);
+        let pick = |q: f64| {
+            heights
+                .get(((heights.len() as f64 - 1.0).max(0.0) * q) as usize)
+                .copied()
+                .unwrap_or(0.0)
+        };
+        let (z_low, z_high) = (pick(0.02), pick(0.98));
+        RgbImage::from_fn(window.width as u32, window.height as u32, |x, y| {
+            let cell = (
+                window.origin.0 + x as i64,
+                window.origin.1 + (window.height - 1 - y as usize) as i64,
+            );
+            match self.top.get(&cell) {
+                Some(&z) => ramp((z - z_low) / (z_high - z_low).max(1e-3)),
+                None => Rgb([0, 0, 0]),
+            }
+        })
+    }
 }
 
 /// Saves an image, naming the file in errors.

@@ -1,5 +1,6 @@
 //! The accumulated cloud, downsampled to one point per voxel: the centroid (and mean
-//! intensity) of the points that fell in it. Memory grows with the volume seen, not the scans.
+//! intensity) of the points that fell in it. Voxels far from the sensor can be evicted (and
+//! published), so memory stays bounded by the neighbourhood, not the drive.
 
 use rustc_hash::FxHashMap;
 
@@ -12,12 +13,27 @@ struct Sum {
     z: f64,
     intensity: f64,
     n: u32,
+    /// The scan that last added to it.
+    last: u32,
+}
+
+impl Sum {
+    fn centroid(&self) -> Point {
+        let n = self.n as f64;
+        [
+            (self.x / n) as f32,
+            (self.y / n) as f32,
+            (self.z / n) as f32,
+            (self.intensity / n) as f32,
+        ]
+    }
 }
 
 /// Points accumulated per voxel of a fixed size.
 #[derive(Debug, Clone)]
 pub struct VoxelMap {
     size: f64,
+    scans: u32,
     voxels: FxHashMap<(i32, i32, i32), Sum>,
 }
 
@@ -26,12 +42,15 @@ impl VoxelMap {
     pub fn new(size: f64) -> Self {
         VoxelMap {
             size,
+            scans: 0,
             voxels: FxHashMap::default(),
         }
     }
 
-    /// Adds world-frame points.
+    /// Adds one scan's world-frame points.
     pub fn add(&mut self, points: &[Point]) {
+        self.scans += 1;
+        let scan = self.scans;
         let inv = 1.0 / self.size;
         for p in points {
             let key = (
@@ -45,6 +64,7 @@ impl VoxelMap {
             s.z += p[2] as f64;
             s.intensity += p[3] as f64;
             s.n += 1;
+            s.last = scan;
         }
     }
 
@@ -62,18 +82,31 @@ impl VoxelMap {
     pub fn points(&self) -> Vec<Point> {
         let mut keyed: Vec<_> = self.voxels.iter().collect();
         keyed.sort_unstable_by_key(|(k, _)| **k);
-        keyed
-            .into_iter()
-            .map(|(_, s)| {
-                let n = s.n as f64;
-                [
-                    (s.x / n) as f32,
-                    (s.y / n) as f32,
-                    (s.z / n) as f32,
-                    (s.intensity / n) as f32,
-                ]
-            })
-            .collect()
+        keyed.into_iter().map(|(_, s)| s.centroid()).collect()
+    }
+
+    /// Removes the voxels left behind — no point added in the last `stale` scans, and centroid
+    /// more than `radius` from `(x, y)` horizontally — and returns their points, ordered by
+    /// voxel. Voxels ahead, still being seen, stay and keep refining.
+    pub fn evict_behind(&mut self, x: f64, y: f64, radius: f64, stale: u32) -> Vec<Point> {
+        let r2 = radius * radius;
+        let newest = self.scans;
+        let far = |s: &Sum| {
+            let n = s.n as f64;
+            let (dx, dy) = (s.x / n - x, s.y / n - y);
+            dx * dx + dy * dy > r2 && s.last + stale <= newest
+        };
+        let mut keyed: Vec<_> = self
+            .voxels
+            .iter()
+            .filter(|(_, s)| far(s))
+            .map(|(k, s)| (*k, *s))
+            .collect();
+        keyed.sort_unstable_by_key(|(k, _)| *k);
+        for (k, _) in &keyed {
+            self.voxels.remove(k);
+        }
+        keyed.into_iter().map(|(_, s)| s.centroid()).collect()
     }
 }
 
@@ -93,5 +126,23 @@ mod tests {
         assert_eq!(points.len(), 2);
         assert!((points[0][0] - 0.2).abs() < 1e-6 && (points[0][3] - 2.0).abs() < 1e-6);
         assert_eq!(points[1], [1.1, 0.0, 0.0, 5.0]);
+    }
+
+    #[test]
+    fn eviction_forgets_only_stale_far_voxels_and_returns_them() {
+        let mut map = VoxelMap::new(1.0);
+        map.add(&[
+            [0.5, 0.5, 0.0, 1.0],
+            [50.5, 0.5, 0.0, 2.0],
+            [-60.5, 0.5, 3.0, 3.0],
+        ]);
+        map.add(&[[50.5, 0.5, 0.0, 2.0]]);
+        let far = map.evict_behind(0.0, 0.0, 40.0, 1);
+        assert_eq!(
+            far,
+            [[-60.5, 0.5, 3.0, 3.0]],
+            "the voxel seen in the last scan stays"
+        );
+        assert_eq!(map.points(), [[0.5, 0.5, 0.0, 1.0], [50.5, 0.5, 0.0, 2.0]]);
     }
 }

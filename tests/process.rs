@@ -206,10 +206,11 @@ fn the_final_map_matches_the_scene() {
         let mut carved = std::collections::BTreeMap::new();
         for k in 0..window.len() {
             let c = window.cell(k);
-            if near_path(centre(c)) && (0..50).contains(&map.data[k]) {
-                if let Some(kind) = kind_of(centre(c)) {
-                    *carved.entry(kind).or_insert(0) += 1;
-                }
+            if near_path(centre(c))
+                && (0..50).contains(&map.data[k])
+                && let Some(kind) = kind_of(centre(c))
+            {
+                *carved.entry(kind).or_insert(0) += 1;
             }
         }
         eprintln!(
@@ -254,7 +255,32 @@ fn every_output_topic_is_there_at_its_cadence() {
         "every 10 scans, the last included"
     );
     assert_eq!(count("/scanmap/trajectory"), 3);
-    assert_eq!(count("/scanmap/map_points"), 1);
+    // The voxel cloud comes in increments: what was left behind at each map publication,
+    // and the rest after the last scan.
+    let increments = on(&output, "/scanmap/map_points");
+    assert!(increments.len() >= 2, "{} increments", increments.len());
+    let last_scan_time = on(&output, "/scanmap/grid/scan").last().unwrap().1;
+    assert_eq!(increments.last().unwrap().1, last_scan_time);
+    let voxels: usize = increments
+        .iter()
+        .map(|m| {
+            ros2::cdr::decode::<PointCloud2>(&m.2, "voxels")
+                .unwrap()
+                .width as usize
+        })
+        .sum();
+    let points: usize = on(&output, "/scanmap/points_world")
+        .iter()
+        .map(|m| {
+            ros2::cdr::decode::<PointCloud2>(&m.2, "cloud")
+                .unwrap()
+                .width as usize
+        })
+        .sum();
+    assert!(
+        voxels > 10_000 && voxels < points / 5,
+        "{voxels} voxels of {points} points"
+    );
 
     let scan: OccupancyGrid =
         ros2::cdr::decode(&on(&output, "/scanmap/grid/scan")[7].2, "grid").unwrap();

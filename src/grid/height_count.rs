@@ -112,10 +112,10 @@ impl ColumnCounts {
     pub fn grid(&self, window: &GridWindow, min_bins: u32) -> Vec<i8> {
         let mut cells = vec![FREE; window.len()];
         for (&c, &bins) in &self.columns {
-            if bins >= min_bins {
-                if let Some(k) = window.index(c) {
-                    cells[k] = OCCUPIED;
-                }
+            if bins >= min_bins
+                && let Some(k) = window.index(c)
+            {
+                cells[k] = OCCUPIED;
             }
         }
         cells

@@ -218,54 +218,66 @@ fn band_stretch(z0: f32, z1: f32, lo: f32, hi: f32) -> Option<(f32, f32)> {
     (t0 < t1).then_some((t0, t1))
 }
 
-/// What a deduplicated ray does at its end.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
-enum End {
-    /// Past the range limit, or an overhang: only clears on the way.
-    Nothing = 0,
-    Ground = 1,
-    Obstacle = 2,
+/// A ray from the sensor `(su, sv)` at height `z0` to the end cell centre `(eu, ev)` at
+/// height `z0 + dz`, in window cell units.
+#[derive(Debug, Clone, Copy)]
+struct Segment {
+    su: f64,
+    sv: f64,
+    eu: f64,
+    ev: f64,
+    z0: f32,
+    dz: f32,
 }
 
-/// Visits the cells a 2D segment passes through, from `(u0, v0)` to `(u1, v1)` in cell units,
-/// excluding the end cell, with the segment parameter at the middle of each cell's stretch.
-/// Stops when `visit` returns false.
-fn trace(u0: f64, v0: f64, u1: f64, v1: f64, mut visit: impl FnMut(i64, i64, f64) -> bool) {
-    let (du, dv) = (u1 - u0, v1 - v0);
-    let (mut i, mut j) = (u0.floor() as i64, v0.floor() as i64);
-    let (ie, je) = (u1.floor() as i64, v1.floor() as i64);
-    let step_i = if du > 0.0 { 1 } else { -1 };
-    let step_j = if dv > 0.0 { 1 } else { -1 };
-    let next = |c: i64, step: i64, o: f64, d: f64| {
+/// Marks [`MISS`] in each cell the ray crosses between parameters `t0` and `t1` (excluding its
+/// end cell) where its height above that cell's ground is within `band`.
+fn clear_along(
+    ray: &Segment,
+    t0: f64,
+    t1: f64,
+    band: &(f32, f32),
+    ground: &[f32],
+    window: &GridWindow,
+    marks: &mut [u8],
+) {
+    let (du, dv) = (ray.eu - ray.su, ray.ev - ray.sv);
+    let (mut i, mut j) = (
+        (ray.su + t0 * du).floor() as i64,
+        (ray.sv + t0 * dv).floor() as i64,
+    );
+    let (ie, je) = (ray.eu.floor() as i64, ray.ev.floor() as i64);
+    let (step_i, step_j) = (if du > 0.0 { 1 } else { -1 }, if dv > 0.0 { 1 } else { -1 });
+    let boundary = |c: i64, step: i64, o: f64, d: f64| {
         if d == 0.0 {
             f64::INFINITY
         } else {
             ((c + (step > 0) as i64) as f64 - o) / d
         }
     };
-    let mut t_i = next(i, step_i, u0, du);
-    let mut t_j = next(j, step_j, v0, dv);
-    let (dt_i, dt_j) = (
-        if du == 0.0 {
-            f64::INFINITY
-        } else {
-            1.0 / du.abs()
-        },
-        if dv == 0.0 {
-            f64::INFINITY
-        } else {
-            1.0 / dv.abs()
-        },
-    );
-    let mut t_enter = 0.0;
-    let limit = (ie - i).abs() + (je - j).abs() + 2;
-    for _ in 0..limit {
-        if (i, j) == (ie, je) {
+    let mut t_i = boundary(i, step_i, ray.su, du);
+    let mut t_j = boundary(j, step_j, ray.sv, dv);
+    let dt_i = if du == 0.0 {
+        f64::INFINITY
+    } else {
+        1.0 / du.abs()
+    };
+    let dt_j = if dv == 0.0 {
+        f64::INFINITY
+    } else {
+        1.0 / dv.abs()
+    };
+    let (w, h) = (window.width as u64, window.height as u64);
+    let mut t_enter = t0;
+    for _ in 0..(ie - i).abs() + (je - j).abs() + 2 {
+        if (i, j) == (ie, je) || t_enter >= t1 || i as u64 >= w || j as u64 >= h {
             return;
         }
-        let t_exit = t_i.min(t_j).min(1.0);
-        if !visit(i, j, 0.5 * (t_enter + t_exit)) {
-            return;
+        let k = j as usize * window.width + i as usize;
+        let t_mid = 0.5 * (t_enter + t_i.min(t_j).min(1.0));
+        let above = ray.z0 + t_mid as f32 * ray.dz - ground[k];
+        if above >= band.0 && above <= band.1 {
+            marks[k] = MISS;
         }
         if t_i < t_j {
             i += step_i;
@@ -276,10 +288,16 @@ fn trace(u0: f64, v0: f64, u1: f64, v1: f64, mut visit: impl FnMut(i64, i64, f64
             t_enter = t_j;
             t_j += dt_j;
         }
-        if t_enter >= 1.0 {
-            return;
-        }
     }
+}
+
+/// What a deduplicated ray does at its end.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+enum End {
+    /// Past the range limit, or an overhang: only clears on the way.
+    Nothing = 0,
+    Ground = 1,
+    Obstacle = 2,
 }
 
 /// The evidence of one scan of world-frame `points` taken from `sensor`, on `window`.
@@ -346,6 +364,7 @@ pub fn scan_evidence(
         sensor.y / res - window.origin.1 as f64,
     );
     let sz = sensor.z as f32;
+    let band = (h_min, clear_max);
     let chunk = rays
         .len()
         .div_ceil(rayon::current_num_threads().max(1))
@@ -368,27 +387,23 @@ pub fn scan_evidence(
                 let Some((t0, t1)) = band_stretch(sz, z_end, g_lo + h_min, g_hi + clear_max) else {
                     continue;
                 };
-                let cells = (eu - su).abs() + (ev - sv).abs();
-                let t1 = (t1 as f64 + 1.5 / cells.max(1.0)).min(1.0);
-                let t0 = t0 as f64;
-                let (u0, v0) = (su + t0 * (eu - su), sv + t0 * (ev - sv));
-                let (u1, v1) = (su + t1 * (eu - su), sv + t1 * (ev - sv));
-                let (end_i, end_j) = (eu.floor() as i64, ev.floor() as i64);
-                trace(u0, v0, u1, v1, |i, j, t| {
-                    if i < 0 || j < 0 || i as usize >= window.width || j as usize >= window.height {
-                        return true;
-                    }
-                    if (i, j) == (end_i, end_j) {
-                        return false;
-                    }
-                    let k = j as usize * window.width + i as usize;
-                    let t = (t0 + t * (t1 - t0)) as f32;
-                    let above = sz + t * (z_end - sz) - ground_cells[k];
-                    if above >= h_min && above <= clear_max {
-                        marks[k] = MISS;
-                    }
-                    true
-                });
+                let ray = Segment {
+                    su,
+                    sv,
+                    eu,
+                    ev,
+                    z0: sz,
+                    dz: z_end - sz,
+                };
+                clear_along(
+                    &ray,
+                    t0 as f64,
+                    t1 as f64,
+                    &band,
+                    &ground_cells,
+                    window,
+                    &mut marks,
+                );
             }
             marks
         })
@@ -444,15 +459,38 @@ mod tests {
     }
 
     #[test]
-    fn trace_visits_each_cell_between_start_and_end_once() {
-        let mut cells = Vec::new();
-        trace(0.5, 0.5, 3.5, 1.5, |i, j, _| {
-            cells.push((i, j));
-            true
-        });
-        assert_eq!(cells.first(), Some(&(0, 0)));
-        assert!(!cells.contains(&(3, 1)), "the end cell is not visited");
-        assert_eq!(cells.len(), 4, "{cells:?}");
+    fn a_ray_clears_each_cell_it_crosses_in_the_band_once_and_not_its_end() {
+        let window = GridWindow::spanning((0, 0), (9, 9), 1.0);
+        let ground = vec![0.0f32; window.len()];
+        let mut marks = vec![0u8; window.len()];
+        // From (0.5, 0.5) at 0.5 m to (3.5, 1.5) at 0.5 m: crosses (0,0) (1,0) (2,1) or (1,1)...
+        let ray = Segment {
+            su: 0.5,
+            sv: 0.5,
+            eu: 3.5,
+            ev: 1.5,
+            z0: 0.5,
+            dz: 0.0,
+        };
+        clear_along(&ray, 0.0, 1.0, &(0.3, 1.0), &ground, &window, &mut marks);
+        let cleared: Vec<_> = (0..window.len())
+            .filter(|&k| marks[k] == MISS)
+            .map(|k| window.cell(k))
+            .collect();
+        assert_eq!(cleared.len(), 4, "{cleared:?}");
+        assert!(cleared.contains(&(0, 0)) && !cleared.contains(&(3, 1)));
+        // The same ray 2 m up clears nothing.
+        let mut marks = vec![0u8; window.len()];
+        clear_along(
+            &Segment { z0: 2.0, ..ray },
+            0.0,
+            1.0,
+            &(0.3, 1.0),
+            &ground,
+            &window,
+            &mut marks,
+        );
+        assert!(!marks.contains(&MISS));
     }
 
     #[test]

@@ -1,10 +1,16 @@
 //! Reading a log once, in log-time order, with memory bounded by the chunks that overlap in
-//! time (the `mcap` crate's indexed reader). A log without chunk indexes is read in file order.
+//! time (the `mcap` crate's indexed reader over positioned reads). A log without chunk indexes
+//! is read whole, in file order.
 
+use std::fs::File;
+use std::io::{Read, Seek};
+use std::os::unix::fs::FileExt;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use mcap::sans_io::indexed_reader::{IndexedReadEvent, IndexedReader};
+use mcap::records::ChunkIndex;
+use mcap::sans_io::indexed_reader::{IndexedReadEvent, IndexedReader, IndexedReaderOptions};
+use mcap::sans_io::summary_reader::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
 
 use crate::error::{Error, Result};
 
@@ -43,31 +49,60 @@ pub struct RawChunk<'a> {
     pub message_indexes: &'a [u8],
 }
 
-/// An MCAP log held in memory (usually memory-mapped), with its summary.
-pub struct LogReader<'a> {
-    bytes: &'a [u8],
+/// Largest chunk (compressed or not) or record a log may hold; a bigger one is taken for a
+/// corrupt length rather than allocated.
+pub const MAX_RECORD_BYTES: usize = 1 << 30;
+
+/// An MCAP log read with positioned reads, chunk by chunk, so memory stays bounded however
+/// long the log is.
+pub struct LogReader {
+    file: File,
     path: PathBuf,
+    size: u64,
     summary: mcap::Summary,
 }
 
-impl<'a> LogReader<'a> {
-    /// Opens the log in `bytes`; `path` names it in errors.
-    pub fn new(bytes: &'a [u8], path: &Path) -> Result<LogReader<'a>> {
-        if !bytes.starts_with(mcap::MAGIC) {
-            return Err(Error::Log {
-                path: path.into(),
-                message: "not an MCAP file (no MCAP magic at byte 0)".into(),
-            });
-        }
-        let summary = mcap::Summary::read(bytes)
-            .map_err(|e| Error::mcap(path, e))?
-            .ok_or_else(|| Error::Log {
-                path: path.into(),
-                message: "no summary section (the recording may have been cut short)".into(),
-            })?;
-        Ok(LogReader {
-            bytes,
+impl LogReader {
+    /// Opens the log at `path` and reads its summary.
+    pub fn open(path: &Path) -> Result<LogReader> {
+        let mut file = File::open(path).map_err(|e| Error::io(path, e))?;
+        let size = file.metadata().map_err(|e| Error::io(path, e))?.len();
+        let not_mcap = || Error::Log {
             path: path.into(),
+            message: "not an MCAP file (no MCAP magic at byte 0)".into(),
+        };
+        let mut magic = [0u8; 8];
+        file.read_exact_at(&mut magic, 0).map_err(|_| not_mcap())?;
+        if magic != mcap::MAGIC {
+            return Err(not_mcap());
+        }
+        let options = SummaryReaderOptions::default()
+            .with_file_size(size)
+            .with_record_length_limit(MAX_RECORD_BYTES);
+        let mut reader = SummaryReader::new_with_options(options);
+        let fail = |e| Error::mcap(path, e);
+        while let Some(event) = reader.next_event() {
+            match event.map_err(fail)? {
+                SummaryReadEvent::ReadRequest(need) => {
+                    let n = file
+                        .read(reader.insert(need))
+                        .map_err(|e| Error::io(path, e))?;
+                    reader.notify_read(n);
+                }
+                SummaryReadEvent::SeekRequest(to) => {
+                    let at = file.seek(to).map_err(|e| Error::io(path, e))?;
+                    reader.notify_seeked(at);
+                }
+            }
+        }
+        let summary = reader.finish().ok_or_else(|| Error::Log {
+            path: path.into(),
+            message: "no summary section (the recording may have been cut short)".into(),
+        })?;
+        Ok(LogReader {
+            file,
+            path: path.into(),
+            size,
             summary,
         })
     }
@@ -101,28 +136,29 @@ impl<'a> LogReader<'a> {
             return self.for_each_in_file_order(|m| visit(LogEvent::Message(m)));
         }
         let fail = |e| Error::mcap(&self.path, e);
-        let mut reader = IndexedReader::new(&self.summary).map_err(fail)?;
+        let options = IndexedReaderOptions::new().with_record_length_limit(MAX_RECORD_BYTES);
+        let mut reader = IndexedReader::new_with_options(&self.summary, options).map_err(fail)?;
+        let mut buffer = Vec::new();
         while let Some(event) = reader.next_event() {
             match event.map_err(fail)? {
                 IndexedReadEvent::ReadChunkRequest { offset, length } => {
-                    if let Some(index) = self
+                    let index = self
                         .summary
                         .chunk_indexes
                         .iter()
-                        .find(|c| c.compressed_data_offset().ok() == Some(offset))
-                    {
-                        visit(LogEvent::Chunk(self.raw_chunk(index)?))?;
-                    }
-                    let start = offset as usize;
-                    let data = start
-                        .checked_add(length)
-                        .and_then(|end| self.bytes.get(start..end))
-                        .ok_or_else(|| Error::Log {
-                            path: self.path.clone(),
-                            message: format!(
-                                "chunk at byte offset {offset} ({length} bytes) runs past the end of the file"
-                            ),
-                        })?;
+                        .find(|c| c.compressed_data_offset().ok() == Some(offset));
+                    let data = match index {
+                        Some(index) => {
+                            let chunk = self.read_chunk(index, &mut buffer)?;
+                            visit(LogEvent::Chunk(chunk))?;
+                            let start = (offset - index.chunk_start_offset) as usize;
+                            &buffer[start..start + length]
+                        }
+                        None => {
+                            self.read_at(offset, length as u64, "chunk", &mut buffer)?;
+                            &buffer[..]
+                        }
+                    };
                     reader
                         .insert_chunk_record_data(offset, data)
                         .map_err(fail)?;
@@ -152,37 +188,53 @@ impl<'a> LogReader<'a> {
         Ok(())
     }
 
-    fn raw_chunk<'s>(&'s self, index: &'s mcap::records::ChunkIndex) -> Result<RawChunk<'s>> {
-        let slice = |start: u64, len: u64, what: &str| {
-            usize::try_from(start)
-                .ok()
-                .zip(usize::try_from(len).ok())
-                .and_then(|(s, l)| self.bytes.get(s..s.checked_add(l)?))
-                .ok_or_else(|| Error::Log {
-                    path: self.path.clone(),
-                    message: format!(
-                        "{what} at byte offset {start} ({len} bytes) runs past the end of the file"
-                    ),
-                })
-        };
+    /// Reads `len` bytes at `offset` into `buffer`, checked against the file's size.
+    fn read_at(&self, offset: u64, len: u64, what: &str, buffer: &mut Vec<u8>) -> Result<()> {
+        let end = offset
+            .checked_add(len)
+            .filter(|&e| e <= self.size && len <= MAX_RECORD_BYTES as u64);
+        if end.is_none() {
+            return Err(Error::Log {
+                path: self.path.clone(),
+                message: format!(
+                    "{what} at byte offset {offset} ({len} bytes) runs past the end of the file"
+                ),
+            });
+        }
+        buffer.clear();
+        buffer.resize(len as usize, 0);
+        self.file
+            .read_exact_at(buffer, offset)
+            .map_err(|e| Error::io(&self.path, e))
+    }
+
+    /// Reads a chunk record and its message indexes into `buffer`.
+    fn read_chunk<'s>(
+        &'s self,
+        index: &'s ChunkIndex,
+        buffer: &'s mut Vec<u8>,
+    ) -> Result<RawChunk<'s>> {
+        let len = index
+            .chunk_length
+            .saturating_add(index.message_index_length);
+        self.read_at(index.chunk_start_offset, len, "chunk", buffer)?;
+        let (record, message_indexes) = buffer.split_at(index.chunk_length as usize);
         Ok(RawChunk {
             index,
-            record: slice(index.chunk_start_offset, index.chunk_length, "chunk")?,
-            message_indexes: slice(
-                index.chunk_start_offset.saturating_add(index.chunk_length),
-                index.message_index_length,
-                "message indexes",
-            )?,
+            record,
+            message_indexes,
         })
     }
 
+    /// A log without chunk indexes: read whole, in file order.
     fn for_each_in_file_order(
         &self,
         mut visit: impl FnMut(InputMessage<'_>) -> Result<()>,
     ) -> Result<()> {
-        for message in
-            mcap::MessageStream::new(self.bytes).map_err(|e| Error::mcap(&self.path, e))?
-        {
+        // SAFETY: a read-only map of a log nobody should be writing while it is read.
+        let bytes =
+            unsafe { memmap2::Mmap::map(&self.file) }.map_err(|e| Error::io(&self.path, e))?;
+        for message in mcap::MessageStream::new(&bytes).map_err(|e| Error::mcap(&self.path, e))? {
             let message = message.map_err(|e| Error::mcap(&self.path, e))?;
             let channel = self
                 .summary

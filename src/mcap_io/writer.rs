@@ -11,7 +11,7 @@ use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::fs::File;
 use std::io::{BufWriter, Cursor, Write};
 use std::path::Path;
-use std::thread::JoinHandle;
+use std::sync::mpsc;
 
 use binrw::BinWrite;
 use mcap::records::{self, MessageIndexEntry, op};
@@ -172,7 +172,7 @@ pub struct LogWriter {
     channels: BTreeMap<u16, records::Channel>,
     sequences: HashMap<u16, u32>,
     chunk: OpenChunk,
-    in_flight: VecDeque<JoinHandle<std::io::Result<SealedChunk>>>,
+    in_flight: VecDeque<mpsc::Receiver<std::io::Result<SealedChunk>>>,
     chunk_indexes: Vec<records::ChunkIndex>,
     message_counts: BTreeMap<u16, u64>,
     bounds: Option<(u64, u64)>,
@@ -441,17 +441,22 @@ impl LogWriter {
         }
         let chunk = std::mem::take(&mut self.chunk);
         let (compression, level) = (self.params.compression, self.params.compression_level);
-        self.in_flight
-            .push_back(std::thread::spawn(move || seal(chunk, compression, level)));
+        // On rayon's long-lived threads: a thread per chunk would leave a malloc arena per
+        // thread behind, and memory would grow with the log.
+        let (done, result) = mpsc::sync_channel(1);
+        rayon::spawn(move || {
+            let _ = done.send(seal(chunk, compression, level));
+        });
+        self.in_flight.push_back(result);
         Ok(())
     }
 
     fn write_oldest(&mut self) -> Result<()> {
-        let Some(handle) = self.in_flight.pop_front() else {
+        let Some(result) = self.in_flight.pop_front() else {
             return Ok(());
         };
-        let sealed = handle
-            .join()
+        let sealed = result
+            .recv()
             .expect("chunk compression does not panic")
             .map_err(|e| self.io_error(e))?;
         self.write_chunk(sealed).map_err(|e| self.io_error(e))

@@ -173,6 +173,7 @@ struct Run<'p> {
     last_log_time: u64,
     map_published_at: usize,
     last_scan: Option<ScanTime>,
+    top_view: Option<crate::png::TopView>,
 }
 
 /// When a scan was: its index among the clouds, log time and stamp.
@@ -261,11 +262,7 @@ pub fn process(
     events: &mut dyn FnMut(Event),
 ) -> Result<ProcessSummary> {
     let started = Instant::now();
-    let file = std::fs::File::open(input).map_err(|e| Error::io(input, e))?;
-    // SAFETY: read-only map of a log nobody should be writing while it is processed; a file
-    // truncated underneath would fault, as with any memory-mapped reader.
-    let bytes = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| Error::io(input, e))?;
-    let reader = LogReader::new(&bytes, input)?;
+    let reader = LogReader::open(input)?;
     let cloud_topic = choose_cloud_topic(reader.summary(), params.cloud_topic.as_deref(), input)?;
     let total = reader
         .summary()
@@ -322,6 +319,10 @@ pub fn process(
         last_log_time: 0,
         map_published_at: 0,
         last_scan: None,
+        top_view: params
+            .png_dir
+            .as_ref()
+            .map(|_| crate::png::TopView::new(params.mapper.resolution)),
     };
 
     reader.for_each(|event| {
@@ -582,8 +583,16 @@ impl Run<'_> {
         };
         let world_points = register(&cloud.points, &world_from_sensor);
         let sensor = Point3::from(world_from_sensor.translation.vector);
-        let grids = self.mapper.add_scan(&world_points, &sensor);
-        self.voxels.add(&world_points);
+        // Grids on one core, the voxel map and the registered cloud's encoding on the other.
+        let (mapper, voxels) = (&mut self.mapper, &mut self.voxels);
+        let (grids, registered) = rayon::join(
+            || mapper.add_scan(&world_points, &sensor),
+            || {
+                voxels.add(&world_points);
+                let cloud = pointcloud::xyzi_cloud(&world_points, &world, cloud.stamp);
+                ros2::cdr::encode_with_capacity(&cloud, world_points.len() * 16 + 256)
+            },
+        );
         self.trajectory.push(PoseStamped {
             header: Header {
                 stamp: cloud.stamp,
@@ -598,8 +607,8 @@ impl Run<'_> {
             log_time: cloud.log_time,
             stamp: cloud.stamp,
         };
-        self.write_scan(&at, &world, &world_points, grids)?;
-        if self.scans % self.params.map_every.max(1) == 0 {
+        self.write_scan(&at, &registered?, grids)?;
+        if self.scans.is_multiple_of(self.params.map_every.max(1)) {
             self.publish_map(&at, &world)?;
         }
         self.last_scan = Some(at);
@@ -630,17 +639,9 @@ impl Run<'_> {
         Ok(())
     }
 
-    fn write_scan(
-        &mut self,
-        at: &ScanTime,
-        world: &str,
-        points: &[Point],
-        grids: ScanGrids,
-    ) -> Result<()> {
-        let registered = pointcloud::xyzi_cloud(points, world, at.stamp);
-        let data = ros2::cdr::encode_with_capacity(&registered, points.len() * 16 + 256)?;
+    fn write_scan(&mut self, at: &ScanTime, registered: &[u8], grids: ScanGrids) -> Result<()> {
         self.log
-            .write(self.channels.points_world, at.log_time, &data)?;
+            .write(self.channels.points_world, at.log_time, registered)?;
         self.added += 1;
         let (window, cells) = grids.scan;
         self.write_grid(
@@ -657,9 +658,32 @@ impl Run<'_> {
         Ok(())
     }
 
-    /// Publishes the map and the trajectory so far, at the time of scan `at`.
+    /// Publishes voxel map points on `/scanmap/map_points` (and adds them to the top view).
+    fn publish_map_points(&mut self, at: &ScanTime, world: &str, points: &[Point]) -> Result<()> {
+        if let Some(view) = &mut self.top_view {
+            view.add(points);
+        }
+        let cloud = pointcloud::xyzi_cloud(points, world, at.stamp);
+        let data = ros2::cdr::encode_with_capacity(&cloud, points.len() * 16 + 256)?;
+        self.log
+            .write(self.channels.map_points, at.log_time, &data)?;
+        self.added += 1;
+        Ok(())
+    }
+
+    /// Publishes the map and the trajectory so far, and the voxels left behind (more than half
+    /// the extent away and not seen since the last publication; then forgotten), at the time of
+    /// scan `at`.
     fn publish_map(&mut self, at: &ScanTime, world: &str) -> Result<()> {
         self.map_published_at = self.scans;
+        if let Some(sensor) = self.trajectory.last().map(|p| p.pose.position) {
+            let radius = 0.5 * self.params.mapper.extent;
+            let stale = self.params.map_every as u32;
+            let far = self.voxels.evict_behind(sensor.x, sensor.y, radius, stale);
+            if !far.is_empty() {
+                self.publish_map_points(at, world, &far)?;
+            }
+        }
         if let Some((window, cells)) = self.mapper.map() {
             self.write_grid(
                 self.channels.grid_map,
@@ -691,16 +715,14 @@ impl Run<'_> {
             if self.map_published_at != self.scans {
                 self.publish_map(&at, &world)?;
             }
-            let map_points = self.voxels.points();
-            let cloud = pointcloud::xyzi_cloud(&map_points, &world, at.stamp);
-            let data = ros2::cdr::encode_with_capacity(&cloud, map_points.len() * 16 + 256)?;
-            self.log
-                .write(self.channels.map_points, at.log_time, &data)?;
-            self.added += 1;
+            let rest = self.voxels.points();
+            self.publish_map_points(&at, &world, &rest)?;
             if let (Some(pictures), Some((window, cells))) = (&mut self.pictures, self.mapper.map())
             {
                 pictures.final_map(&window, &cells)?;
-                pictures.top_down(&window, &map_points)?;
+                if let Some(view) = &self.top_view {
+                    pictures.top_down(&window, view)?;
+                }
             }
         }
         if self.scans == 0 {

@@ -6,7 +6,6 @@ use std::path::{Path, PathBuf};
 use crate::error::{Error, Result};
 use crate::grid::GridWindow;
 use crate::png;
-use crate::pointcloud::Point;
 
 /// A picture folder being written.
 pub struct PictureDir {
@@ -77,20 +76,9 @@ impl PictureDir {
     }
 
     /// The map cloud seen from above, coloured by height, as `map_points_top.png`.
-    pub fn top_down(&mut self, window: &GridWindow, points: &[Point]) -> Result<()> {
-        let mut heights: Vec<f32> = points.iter().map(|p| p[2]).collect();
-        heights.sort_by(f32::total_cmp);
-        let pick = |q: f64| {
-            heights
-                .get(((heights.len() as f64 - 1.0) * q) as usize)
-                .copied()
-                .unwrap_or(0.0)
-        };
+    pub fn top_down(&mut self, window: &GridWindow, view: &png::TopView) -> Result<()> {
         let path = self.path("map_points_top.png");
-        png::save(
-            &png::top_down_image(window, points, pick(0.02), pick(0.98)).into(),
-            &path,
-        )
+        png::save(&view.image(window).into(), &path)
     }
 
     /// Files written so far.
