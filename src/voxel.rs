@@ -47,6 +47,18 @@ impl VoxelMap {
         }
     }
 
+    /// Adds one scan's world-frame points within `range` (horizontally) of `(x, y)`.
+    pub fn add_near(&mut self, points: &[Point], x: f64, y: f64, range: f64) {
+        let r2 = (range * range) as f32;
+        let (x, y) = (x as f32, y as f32);
+        let near: Vec<Point> = points
+            .iter()
+            .filter(|p| (p[0] - x).powi(2) + (p[1] - y).powi(2) <= r2)
+            .copied()
+            .collect();
+        self.add(&near);
+    }
+
     /// Adds one scan's world-frame points.
     pub fn add(&mut self, points: &[Point]) {
         self.scans += 1;

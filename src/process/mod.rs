@@ -585,10 +585,11 @@ impl Run<'_> {
         let sensor = Point3::from(world_from_sensor.translation.vector);
         // Grids on one core, the voxel map and the registered cloud's encoding on the other.
         let (mapper, voxels) = (&mut self.mapper, &mut self.voxels);
+        let extent = self.params.mapper.extent;
         let (grids, registered) = rayon::join(
             || mapper.add_scan(&world_points, &sensor),
             || {
-                voxels.add(&world_points);
+                voxels.add_near(&world_points, sensor.x, sensor.y, 0.5 * extent);
                 let cloud = pointcloud::xyzi_cloud(&world_points, &world, cloud.stamp);
                 ros2::cdr::encode_with_capacity(&cloud, world_points.len() * 16 + 256)
             },
