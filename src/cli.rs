@@ -382,6 +382,7 @@ fn print_process_summary(summary: &ProcessSummary, out: &OutputFlags) -> Result<
 }
 
 fn run_process(args: ProcessArgs) -> Result<ExitCode> {
+    bound_allocator();
     let summary = process_log(&args)?;
     print_process_summary(&summary, &args.out)?;
     Ok(ExitCode::SUCCESS)
@@ -517,4 +518,18 @@ fn run_demo(args: DemoArgs) -> Result<ExitCode> {
     );
     println!("Inspect them:    scanmap info {}", processed.display());
     Ok(ExitCode::SUCCESS)
+}
+
+/// glibc's malloc raises its mmap threshold as large blocks are freed, and then keeps such
+/// blocks on its heaps: the peak memory of `process` would creep up with the length of a log.
+/// A fixed 1 MiB threshold (which turns the adjustment off) keeps big buffers in mappings of
+/// their own, returned when freed. (`convert` holds no state across scans and keeps the
+/// faster default.)
+fn bound_allocator() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only sets a tuning parameter; no allocation is in flight on another
+    // thread here, before processing starts.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 1 << 20);
+    }
 }

@@ -6,7 +6,6 @@ mod cli;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
-    bound_allocator();
     let args = <cli::Cli as clap::Parser>::parse();
     match cli::run(args) {
         Ok(code) => code,
@@ -20,14 +19,3 @@ fn main() -> ExitCode {
     }
 }
 
-/// glibc's malloc raises its mmap threshold as large blocks are freed, and then keeps those
-/// blocks on its heaps: peak memory would creep up with the length of a log. A fixed 1 MiB
-/// threshold (which also turns the adjustment off) keeps scans and chunks in their own
-/// mappings, returned when freed.
-fn bound_allocator() {
-    #[cfg(all(target_os = "linux", target_env = "gnu"))]
-    // SAFETY: mallopt only sets a tuning parameter, before any other thread exists.
-    unsafe {
-        libc::mallopt(libc::M_MMAP_THRESHOLD, 1 << 20);
-    }
-}
