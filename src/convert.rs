@@ -15,9 +15,8 @@ use crate::mcap_io::{LogWriter, WriterParams};
 use crate::names::{
     CAMERA_FRAME, CLOUD_TOPIC, LIDAR_FRAME, POSE_TOPIC, TF_STATIC_TOPIC, TF_TOPIC, WORLD_FRAME,
 };
-use crate::ros2::{
-    self, Header, PointCloud2, PointField, PoseStamped, TFMessage, Time, TransformStamped, datatype,
-};
+use crate::pointcloud;
+use crate::ros2::{self, Header, PointCloud2, PoseStamped, TFMessage, Time, TransformStamped};
 
 /// What `convert` does beyond the defaults.
 #[derive(Debug, Clone, Default)]
@@ -56,20 +55,6 @@ struct EncodedScan {
     cloud_cdr: Vec<u8>,
 }
 
-/// The PointCloud2 fields of a KITTI point: x, y, z, intensity as float32.
-pub fn kitti_fields() -> Vec<PointField> {
-    ["x", "y", "z", "intensity"]
-        .iter()
-        .enumerate()
-        .map(|(i, name)| PointField {
-            name: name.to_string(),
-            offset: 4 * i as u32,
-            datatype: datatype::FLOAT32,
-            count: 1,
-        })
-        .collect()
-}
-
 /// A KITTI scan's bytes as a PointCloud2 in the LiDAR frame, CDR-encoded: the point data is the
 /// `.bin` file's bytes unchanged.
 pub fn encode_kitti_cloud(bytes: &[u8], stamp: Time) -> Result<Vec<u8>> {
@@ -82,7 +67,7 @@ pub fn encode_kitti_cloud(bytes: &[u8], stamp: Time) -> Result<Vec<u8>> {
         },
         height: 1,
         width: points as u32,
-        fields: kitti_fields(),
+        fields: pointcloud::xyzi_fields(),
         is_bigendian: false,
         point_step: kitti::POINT_BYTES as u32,
         row_step: bytes.len() as u32,

@@ -7,6 +7,21 @@ use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
 
+/// The folder `destination` will be written in, which must exist.
+pub fn existing_parent(destination: &Path) -> Result<PathBuf> {
+    let parent = match destination.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    if !parent.is_dir() {
+        return Err(Error::Dataset {
+            path: destination.to_path_buf(),
+            message: format!("output folder {} does not exist", parent.display()),
+        });
+    }
+    Ok(parent)
+}
+
 /// A file being written; [`AtomicFile::commit`] puts it in place, dropping it removes it.
 #[derive(Debug)]
 pub struct AtomicFile {
@@ -17,16 +32,7 @@ pub struct AtomicFile {
 impl AtomicFile {
     /// Starts writing `destination`. Fails if its folder does not exist.
     pub fn create(destination: &Path) -> Result<AtomicFile> {
-        let parent = match destination.parent() {
-            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-            _ => PathBuf::from("."),
-        };
-        if !parent.is_dir() {
-            return Err(Error::Dataset {
-                path: destination.to_path_buf(),
-                message: format!("output folder {} does not exist", parent.display()),
-            });
-        }
+        let parent = existing_parent(destination)?;
         let name = destination
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())

@@ -44,7 +44,7 @@ fn write_all_types(path: &std::path::Path) {
         header: header("velodyne", 1),
         height: 1,
         width: 1,
-        fields: scanmap::convert::kitti_fields(),
+        fields: scanmap::pointcloud::xyzi_fields(),
         is_bigendian: false,
         point_step: 16,
         row_step: 16,

@@ -18,16 +18,7 @@ impl PictureDir {
     /// Starts writing `destination`, which must not exist or be an empty folder, in a folder
     /// that exists.
     pub fn create(destination: &Path) -> Result<PictureDir> {
-        let parent = match destination.parent() {
-            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-            _ => PathBuf::from("."),
-        };
-        if !parent.is_dir() {
-            return Err(Error::Dataset {
-                path: destination.into(),
-                message: format!("output folder {} does not exist", parent.display()),
-            });
-        }
+        let parent = crate::output::existing_parent(destination)?;
         if destination.exists() {
             let empty = std::fs::read_dir(destination)
                 .map(|mut d| d.next().is_none())
