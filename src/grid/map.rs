@@ -79,11 +79,6 @@ impl TiledMap {
         }
         Some((window, cells))
     }
-
-    /// Bytes of cell storage held.
-    pub fn memory_bytes(&self) -> usize {
-        self.tiles.len() * (TILE * TILE) as usize * 4
-    }
 }
 
 #[cfg(test)]

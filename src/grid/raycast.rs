@@ -188,19 +188,6 @@ impl Ground {
         }
         out
     }
-
-    /// The ground height under world point `(x, y)`.
-    pub fn at(&self, x: f64, y: f64) -> f32 {
-        let (i, j) = cell_of(x, y, self.resolution);
-        let (i, j) = (i - self.origin.0, j - self.origin.1);
-        if i >= 0 && j >= 0 && (i as usize) < self.width && (j as usize) < self.height {
-            let z = self.z[j as usize * self.width + i as usize];
-            if !z.is_nan() {
-                return z;
-            }
-        }
-        self.fallback
-    }
 }
 
 /// The part `t0..t1` of `0..1` where a ray from height `z0` to `z1` lies between `lo` and

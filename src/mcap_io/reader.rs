@@ -112,17 +112,6 @@ impl LogReader {
         &self.summary
     }
 
-    /// Calls `visit` with every message in log-time order.
-    pub fn for_each_message(
-        &self,
-        mut visit: impl FnMut(InputMessage<'_>) -> Result<()>,
-    ) -> Result<()> {
-        self.for_each(|event| match event {
-            LogEvent::Message(m) => visit(m),
-            LogEvent::Chunk(_) => Ok(()),
-        })
-    }
-
     /// Whether the log has chunk indexes, so that [`for_each`](Self::for_each) sees every
     /// chunk.
     pub fn has_chunk_indexes(&self) -> bool {
