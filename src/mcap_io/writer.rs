@@ -439,7 +439,12 @@ impl LogWriter {
         while self.in_flight.len() >= self.params.threads {
             self.write_oldest()?;
         }
-        let chunk = std::mem::take(&mut self.chunk);
+        // The next chunk's buffer is sized once, not grown by doubling (copies, page faults).
+        let next = OpenChunk {
+            records: Vec::with_capacity(self.params.chunk_size as usize + (64 << 10)),
+            ..OpenChunk::default()
+        };
+        let chunk = std::mem::replace(&mut self.chunk, next);
         let (compression, level) = (self.params.compression, self.params.compression_level);
         // On rayon's long-lived threads: a thread per chunk would leave a malloc arena per
         // thread behind, and memory would grow with the log.
