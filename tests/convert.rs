@@ -9,23 +9,6 @@ use common::*;
 use scanmap::math::{Isometry, Point3, isometry_from_row_major_3x4};
 use scanmap::ros2::{self, PointCloud2, PoseStamped, TFMessage};
 
-/// Every message of a log as (topic, log time, publish time, bytes).
-fn messages(log: &Path) -> Vec<(String, u64, u64, Vec<u8>)> {
-    let bytes = std::fs::read(log).unwrap();
-    mcap::MessageStream::new(&bytes)
-        .unwrap()
-        .map(|m| {
-            let m = m.unwrap();
-            (
-                m.channel.topic.clone(),
-                m.log_time,
-                m.publish_time,
-                m.data.into_owned(),
-            )
-        })
-        .collect()
-}
-
 fn read_truth_poses(seq: &Path) -> Vec<Isometry> {
     std::fs::read_to_string(seq.join("truth/world_from_lidar.txt"))
         .unwrap()

@@ -14,13 +14,9 @@ use scanmap::synth::Scene;
 
 /// Every message of a log as (topic, log time, bytes).
 fn messages(log: &Path) -> Vec<(String, u64, Vec<u8>)> {
-    let bytes = std::fs::read(log).unwrap();
-    mcap::MessageStream::new(&bytes)
-        .unwrap()
-        .map(|m| {
-            let m = m.unwrap();
-            (m.channel.topic.clone(), m.log_time, m.data.into_owned())
-        })
+    common::messages(log)
+        .into_iter()
+        .map(|(topic, log_time, _, data)| (topic, log_time, data))
         .collect()
 }
 

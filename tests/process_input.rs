@@ -148,12 +148,10 @@ fn robot_log(
 }
 
 fn topic_messages(log: &Path, topic: &str) -> Vec<Vec<u8>> {
-    let bytes = std::fs::read(log).unwrap();
-    mcap::MessageStream::new(&bytes)
-        .unwrap()
-        .map(|m| m.unwrap())
-        .filter(|m| m.channel.topic == topic)
-        .map(|m| m.data.into_owned())
+    messages(log)
+        .into_iter()
+        .filter(|m| m.0 == topic)
+        .map(|m| m.3)
         .collect()
 }
 

@@ -138,3 +138,20 @@ pub fn run_python(python: &Path, script: &str, args: &[&str]) -> String {
     );
     String::from_utf8(out.stdout).unwrap()
 }
+
+/// Every message of a log, in file order, as (topic, log time, publish time, bytes).
+pub fn messages(log: &Path) -> Vec<(String, u64, u64, Vec<u8>)> {
+    let bytes = std::fs::read(log).unwrap();
+    mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| {
+            let m = m.unwrap();
+            (
+                m.channel.topic.clone(),
+                m.log_time,
+                m.publish_time,
+                m.data.into_owned(),
+            )
+        })
+        .collect()
+}
