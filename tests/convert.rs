@@ -212,26 +212,31 @@ fn output_is_silent_off_a_terminal_and_with_quiet() {
 
 // ---- Missing pieces: a warning and a default ----
 
-#[test]
-fn without_calib_the_ideal_axes_are_used_with_a_warning() {
+/// Converts a `scans`-scan sequence without its file `missing`; the conversion must succeed.
+/// Returns the folder (kept alive), the log's messages and stderr.
+fn convert_without(
+    missing: &str,
+    scans: usize,
+) -> (tempfile::TempDir, Vec<(String, u64, u64, Vec<u8>)>, String) {
     let dir = tempfile::tempdir().unwrap();
     let seq = dir.path().join("seq");
-    synth(&seq, 2, 4, 100);
-    std::fs::remove_file(seq.join("calib.txt")).unwrap();
-    let out = run(&[
-        "convert",
-        s(&seq),
-        "-o",
-        s(&dir.path().join("o.mcap")),
-        "--quiet",
-    ]);
-    assert!(out.status.success());
-    let stderr = String::from_utf8_lossy(&out.stderr);
+    synth(&seq, scans, 4, 100);
+    std::fs::remove_file(seq.join(missing)).unwrap();
+    let log = dir.path().join("o.mcap");
+    let out = run(&["convert", s(&seq), "-o", s(&log), "--quiet"]);
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(out.status.success(), "{stderr}");
+    let msgs = messages(&log);
+    (dir, msgs, stderr)
+}
+
+#[test]
+fn without_calib_the_ideal_axes_are_used_with_a_warning() {
+    let (_dir, msgs, stderr) = convert_without("calib.txt", 2);
     assert!(
         stderr.contains("warning:") && stderr.contains("calib.txt: no Tr calibration"),
         "{stderr}"
     );
-    let msgs = messages(&dir.path().join("o.mcap"));
     let tf: TFMessage = ros2::cdr::decode(&msgs[0].3, "tf_static").unwrap();
     let t = tf.transforms[0].transform.translation;
     assert_eq!(
@@ -243,20 +248,12 @@ fn without_calib_the_ideal_axes_are_used_with_a_warning() {
 
 #[test]
 fn without_times_frames_are_10_hz_with_a_warning() {
-    let dir = tempfile::tempdir().unwrap();
-    let seq = dir.path().join("seq");
-    synth(&seq, 3, 4, 100);
-    std::fs::remove_file(seq.join("times.txt")).unwrap();
-    let out = run(&[
-        "convert",
-        s(&seq),
-        "-o",
-        s(&dir.path().join("o.mcap")),
-        "--quiet",
-    ]);
-    assert!(out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("times.txt: missing; assuming 10 Hz"));
-    let times: Vec<u64> = messages(&dir.path().join("o.mcap"))
+    let (_dir, msgs, stderr) = convert_without("times.txt", 3);
+    assert!(
+        stderr.contains("times.txt: missing; assuming 10 Hz"),
+        "{stderr}"
+    );
+    let times: Vec<u64> = msgs
         .iter()
         .filter(|m| m.0.ends_with("points"))
         .map(|m| m.1)
@@ -266,23 +263,9 @@ fn without_times_frames_are_10_hz_with_a_warning() {
 
 #[test]
 fn without_poses_the_scans_are_converted_alone_with_a_warning() {
-    let dir = tempfile::tempdir().unwrap();
-    let seq = dir.path().join("seq");
-    synth(&seq, 2, 4, 100);
-    std::fs::remove_file(seq.join("poses.txt")).unwrap();
-    let out = run(&[
-        "convert",
-        s(&seq),
-        "-o",
-        s(&dir.path().join("o.mcap")),
-        "--quiet",
-    ]);
-    assert!(out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("no poses"));
-    let topics: Vec<String> = messages(&dir.path().join("o.mcap"))
-        .into_iter()
-        .map(|m| m.0)
-        .collect();
+    let (_dir, msgs, stderr) = convert_without("poses.txt", 2);
+    assert!(stderr.contains("no poses"), "{stderr}");
+    let topics: Vec<&str> = msgs.iter().map(|m| m.0.as_str()).collect();
     assert_eq!(
         topics,
         [

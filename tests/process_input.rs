@@ -147,6 +147,12 @@ fn robot_log(
     valid
 }
 
+/// Writes world → velodyne at `stamp`, logged at `stamp`.
+fn write_world_tf(log: &mut LogWriter, channel: u16, stamp: u64) {
+    let message = tf("world", "velodyne", stamp, &odom_from_base(stamp));
+    log.write_message(channel, stamp, &message).unwrap();
+}
+
 fn topic_messages(log: &Path, topic: &str) -> Vec<Vec<u8>> {
     messages(log)
         .into_iter()
@@ -277,13 +283,7 @@ fn a_cloud_outside_the_tf_time_range_is_skipped_with_its_frame_and_time() {
     let points = log.add_channel::<PointCloud2>("/velodyne_points").unwrap();
     let (fields, data, _) = driver_cloud(10);
     for k in 0..10u64 {
-        let stamp = k * NS / 10;
-        log.write_message(
-            tf_id,
-            stamp,
-            &tf("world", "velodyne", stamp, &odom_from_base(stamp)),
-        )
-        .unwrap();
+        write_world_tf(&mut log, tf_id, k * NS / 10);
     }
     for stamp in [NS / 2, 5 * NS] {
         log.write(
@@ -317,12 +317,7 @@ fn several_cloud_topics_need_a_choice() {
     let (fields, data, _) = driver_cloud(10);
     for k in 0..5u64 {
         let stamp = k * NS / 10;
-        log.write_message(
-            tf_id,
-            stamp,
-            &tf("world", "velodyne", stamp, &odom_from_base(stamp)),
-        )
-        .unwrap();
+        write_world_tf(&mut log, tf_id, stamp);
         let bytes = ros2::cdr::encode(&cloud(&fields, &data, 10, stamp)).unwrap();
         log.write(a, stamp, &bytes).unwrap();
         log.write(b, stamp, &bytes).unwrap();
