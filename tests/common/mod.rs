@@ -139,8 +139,11 @@ pub fn run_python(python: &Path, script: &str, args: &[&str]) -> String {
     String::from_utf8(out.stdout).unwrap()
 }
 
-/// Every message of a log, in file order, as (topic, log time, publish time, bytes).
-pub fn messages(log: &Path) -> Vec<(String, u64, u64, Vec<u8>)> {
+/// A message of a log: topic, log time, publish time, bytes.
+pub type LogMessage = (String, u64, u64, Vec<u8>);
+
+/// Every message of a log, in file order.
+pub fn messages(log: &Path) -> Vec<LogMessage> {
     let bytes = std::fs::read(log).unwrap();
     mcap::MessageStream::new(&bytes)
         .unwrap()
