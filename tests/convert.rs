@@ -214,10 +214,7 @@ fn output_is_silent_off_a_terminal_and_with_quiet() {
 
 /// Converts a `scans`-scan sequence without its file `missing`; the conversion must succeed.
 /// Returns the folder (kept alive), the log's messages and stderr.
-fn convert_without(
-    missing: &str,
-    scans: usize,
-) -> (tempfile::TempDir, Vec<(String, u64, u64, Vec<u8>)>, String) {
+fn convert_without(missing: &str, scans: usize) -> (tempfile::TempDir, Vec<LogMessage>, String) {
     let dir = tempfile::tempdir().unwrap();
     let seq = dir.path().join("seq");
     synth(&seq, scans, 4, 100);
