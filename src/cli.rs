@@ -51,20 +51,35 @@ struct LogFlags {
     /// Chunk compression.
     #[arg(long, value_enum, default_value_t = Compression::Zstd)]
     compression: Compression,
-    /// Compression level (0: the codec's default, zstd 3).
-    #[arg(long, default_value_t = 0)]
-    compression_level: u32,
+    /// Compression level. Default for zstd: 3 in `convert` (the archive of the raw scans), 1 in
+    /// `process` (its new topics are derived, and level 1 compresses them 2x faster for 10%
+    /// more bytes: see the README's performance section). 0 is the codec's own default.
+    #[arg(long)]
+    compression_level: Option<u32>,
     /// Target uncompressed chunk size in bytes (1 MiB to 64 MiB).
     #[arg(long, default_value_t = WriterParams::default().chunk_size,
           value_parser = clap::value_parser!(u64).range(1 << 20..=64 << 20))]
     chunk_size: u64,
 }
 
+/// Longest sliding window, in scans.
+const MAX_WINDOW: usize = 1000;
+
+/// zstd level `convert` writes at by default.
+const CONVERT_ZSTD_LEVEL: u32 = 3;
+/// zstd level `process` writes its new topics at by default.
+const PROCESS_ZSTD_LEVEL: u32 = 1;
+
 impl LogFlags {
-    fn writer_params(&self) -> WriterParams {
+    /// The writer's parameters, at `zstd_level` unless a level was given.
+    fn writer_params(&self, zstd_level: u32) -> WriterParams {
+        let default_level = match self.compression {
+            Compression::Zstd => zstd_level,
+            Compression::Lz4 | Compression::None => 0,
+        };
         WriterParams {
             compression: self.compression,
-            compression_level: self.compression_level,
+            compression_level: self.compression_level.unwrap_or(default_level),
             chunk_size: self.chunk_size,
             ..WriterParams::default()
         }
@@ -153,6 +168,12 @@ impl ProcessArgs {
         if self.windows.contains(&0) {
             bail!("--windows takes sizes of at least 1 scan");
         }
+        if let Some(n) = self.windows.iter().find(|&&n| n > MAX_WINDOW) {
+            bail!(
+                "--windows {n}: a window keeps the evidence of each of its scans, so sizes go up \
+                 to {MAX_WINDOW} scans; for longer spans use the map (/scanmap/grid/map)"
+            );
+        }
         Ok(ProcessParams {
             cloud_topic: self.cloud_topic.clone(),
             world_frame: self.world_frame.clone(),
@@ -166,7 +187,7 @@ impl ProcessArgs {
             map_every: self.map_every as usize,
             voxel: positive("--voxel", self.voxel)?,
             strict: self.strict,
-            writer: self.log.writer_params(),
+            writer: self.log.writer_params(PROCESS_ZSTD_LEVEL),
             png_dir: self.png_dir.clone(),
             ..ProcessParams::default()
         })
@@ -282,7 +303,7 @@ fn convert_sequence(args: &ConvertArgs) -> Result<ConvertSummary> {
         .with_context(|| format!("cannot read the sequence {}", args.sequence.display()))?;
     warn_all(&seq.warnings);
     let params = ConvertParams {
-        writer: args.log.writer_params(),
+        writer: args.log.writer_params(CONVERT_ZSTD_LEVEL),
         start_time_ns: match &args.start_time {
             Some(text) => parse_start_time(text)?,
             None => 0,
@@ -454,7 +475,7 @@ fn run_demo(args: DemoArgs) -> Result<ExitCode> {
     let log = args.out.join("demo.mcap");
     let default_log = || LogFlags {
         compression: Compression::Zstd,
-        compression_level: 0,
+        compression_level: None,
         chunk_size: WriterParams::default().chunk_size,
     };
     let convert_args = ConvertArgs {
@@ -523,13 +544,16 @@ fn run_demo(args: DemoArgs) -> Result<ExitCode> {
 /// glibc's malloc raises its mmap threshold as large blocks are freed, and then keeps such
 /// blocks on its heaps: the peak memory of `process` would creep up with the length of a log.
 /// A fixed 1 MiB threshold (which turns the adjustment off) keeps big buffers in mappings of
-/// their own, returned when freed. (`convert` holds no state across scans and keeps the
-/// faster default.)
+/// their own, returned when freed; the per-scan buffers are reused instead of freed. Up to
+/// 8 MiB of free heap is kept rather than returned and faulted in again page by page (which
+/// cost a third of the kernel time). (`convert` holds no state across scans and keeps the
+/// defaults.)
 fn bound_allocator() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     // SAFETY: mallopt only sets a tuning parameter; no allocation is in flight on another
     // thread here, before processing starts.
     unsafe {
         libc::mallopt(libc::M_MMAP_THRESHOLD, 1 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 8 << 20);
     }
 }

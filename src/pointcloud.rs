@@ -163,7 +163,15 @@ impl Layout {
 
     /// The points of `data` with finite x, y and z, in order.
     pub fn points(&self, data: &[u8]) -> Vec<Point> {
-        let mut out = Vec::with_capacity(self.width * self.height);
+        let mut out = Vec::new();
+        self.points_into(data, &mut out);
+        out
+    }
+
+    /// Like [`points`](Self::points), into `out` (emptied first), reusing its memory.
+    pub fn points_into(&self, data: &[u8], out: &mut Vec<Point>) {
+        out.clear();
+        out.reserve(self.width * self.height);
         if self.is_packed_xyzi_f32() {
             let bytes = &data[..16 * self.width * self.height];
             out.extend(
@@ -175,7 +183,7 @@ impl Layout {
                     })
                     .filter(|p| p[0].is_finite() && p[1].is_finite() && p[2].is_finite()),
             );
-            return out;
+            return;
         }
         for row in 0..self.height {
             let row_data = &data[row * self.row_step..];
@@ -190,7 +198,6 @@ impl Layout {
                 out.push([x as f32, y as f32, z as f32, i as f32]);
             }
         }
-        out
     }
 }
 

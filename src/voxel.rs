@@ -6,25 +6,29 @@ use rustc_hash::FxHashMap;
 
 use crate::pointcloud::Point;
 
+/// A voxel's points summed: x, y, z as offsets from the voxel's lowest corner (small numbers,
+/// so f32 keeps them to well under a millimetre), and intensity. 24 bytes, so that the map of
+/// a neighbourhood stays small.
 #[derive(Debug, Clone, Copy, Default)]
 struct Sum {
-    x: f64,
-    y: f64,
-    z: f64,
-    intensity: f64,
+    offsets: [f32; 3],
+    intensity: f32,
     n: u32,
     /// The scan that last added to it.
     last: u32,
 }
 
+type Key = (i32, i32, i32);
+
 impl Sum {
-    fn centroid(&self) -> Point {
+    fn centroid(&self, key: &Key, size: f64) -> Point {
         let n = self.n as f64;
+        let at = |k: i32, offset: f32| (k as f64 * size + offset as f64 / n) as f32;
         [
-            (self.x / n) as f32,
-            (self.y / n) as f32,
-            (self.z / n) as f32,
-            (self.intensity / n) as f32,
+            at(key.0, self.offsets[0]),
+            at(key.1, self.offsets[1]),
+            at(key.2, self.offsets[2]),
+            (self.intensity as f64 / n) as f32,
         ]
     }
 }
@@ -34,7 +38,7 @@ impl Sum {
 pub struct VoxelMap {
     size: f64,
     scans: u32,
-    voxels: FxHashMap<(i32, i32, i32), Sum>,
+    voxels: FxHashMap<Key, Sum>,
 }
 
 impl VoxelMap {
@@ -64,17 +68,18 @@ impl VoxelMap {
         self.scans += 1;
         let scan = self.scans;
         let inv = 1.0 / self.size;
+        let size = self.size;
         for p in points {
-            let key = (
-                (p[0] as f64 * inv).floor() as i32,
-                (p[1] as f64 * inv).floor() as i32,
-                (p[2] as f64 * inv).floor() as i32,
-            );
-            let s = self.voxels.entry(key).or_default();
-            s.x += p[0] as f64;
-            s.y += p[1] as f64;
-            s.z += p[2] as f64;
-            s.intensity += p[3] as f64;
+            let cell = |v: f32| (v as f64 * inv).floor();
+            let (i, j, k) = (cell(p[0]), cell(p[1]), cell(p[2]));
+            let s = self
+                .voxels
+                .entry((i as i32, j as i32, k as i32))
+                .or_default();
+            s.offsets[0] += (p[0] as f64 - i * size) as f32;
+            s.offsets[1] += (p[1] as f64 - j * size) as f32;
+            s.offsets[2] += (p[2] as f64 - k * size) as f32;
+            s.intensity += p[3];
             s.n += 1;
             s.last = scan;
         }
@@ -94,7 +99,10 @@ impl VoxelMap {
     pub fn points(&self) -> Vec<Point> {
         let mut keyed: Vec<_> = self.voxels.iter().collect();
         keyed.sort_unstable_by_key(|(k, _)| **k);
-        keyed.into_iter().map(|(_, s)| s.centroid()).collect()
+        keyed
+            .into_iter()
+            .map(|(k, s)| s.centroid(k, self.size))
+            .collect()
     }
 
     /// Removes the voxels left behind — no point added in the last `stale` scans, and centroid
@@ -103,22 +111,26 @@ impl VoxelMap {
     pub fn evict_behind(&mut self, x: f64, y: f64, radius: f64, stale: u32) -> Vec<Point> {
         let r2 = radius * radius;
         let newest = self.scans;
-        let far = |s: &Sum| {
-            let n = s.n as f64;
-            let (dx, dy) = (s.x / n - x, s.y / n - y);
+        let size = self.size;
+        let far = |k: &Key, s: &Sum| {
+            let c = s.centroid(k, size);
+            let (dx, dy) = (c[0] as f64 - x, c[1] as f64 - y);
             dx * dx + dy * dy > r2 && s.last + stale <= newest
         };
         let mut keyed: Vec<_> = self
             .voxels
             .iter()
-            .filter(|(_, s)| far(s))
+            .filter(|(k, s)| far(k, s))
             .map(|(k, s)| (*k, *s))
             .collect();
         keyed.sort_unstable_by_key(|(k, _)| *k);
         for (k, _) in &keyed {
             self.voxels.remove(k);
         }
-        keyed.into_iter().map(|(_, s)| s.centroid()).collect()
+        keyed
+            .into_iter()
+            .map(|(k, s)| s.centroid(&k, size))
+            .collect()
     }
 }
 

@@ -527,3 +527,33 @@ fn the_real_kitti_excerpt_maps_where_the_height_count_sees_obstacles() {
     assert!(free > 5 * occupied.len(), "{free} free cells");
     assert!(agree > 0.8, "{agree}");
 }
+
+#[test]
+fn processing_is_deterministic_and_the_level_changes_only_the_compression() {
+    // Scans are registered and observed in parallel; the output must not depend on timing.
+    let d = drive();
+    let dir = tempfile::tempdir().unwrap();
+    let out = |name: &str| dir.path().join(name);
+    let (a, b, level3) = (out("a.mcap"), out("b.mcap"), out("level3.mcap"));
+    for path in [&a, &b] {
+        run_ok(&["process", s(&d.converted), "-o", s(path), "-q"]);
+    }
+    run_ok(&[
+        "process",
+        s(&d.converted),
+        "-o",
+        s(&level3),
+        "-q",
+        "--compression-level",
+        "3",
+    ]);
+    let bytes = |p: &Path| std::fs::read(p).unwrap();
+    assert!(bytes(&a) == bytes(&b), "two runs wrote different files");
+    let msgs = messages(&a);
+    assert!(msgs == messages(&level3), "the level changed messages");
+    assert!(msgs == messages(&d.processed), "--png-dir changed messages");
+    assert!(
+        bytes(&level3).len() < bytes(&a).len(),
+        "zstd 3 is smaller than the default level 1"
+    );
+}

@@ -9,7 +9,7 @@
 //! reaching up to the sensor's height would let carve the car away. An obstacle end cell gets
 //! a hit, a ground end cell a miss; a hit wins over a miss in the same scan, and each cell is updated at most
 //! once per scan. Returns are first deduplicated by end cell and height step, so the cost grows
-//! with cells, not points.
+//! with cells, not points, and the rays into one end cell share one walk.
 
 use rayon::prelude::*;
 
@@ -205,8 +205,27 @@ fn band_stretch(z0: f32, z1: f32, lo: f32, hi: f32) -> Option<(f32, f32)> {
     (t0 < t1).then_some((t0, t1))
 }
 
-/// A ray from the sensor `(su, sv)` at height `z0` to the end cell centre `(eu, ev)` at
-/// height `z0 + dz`, in window cell units.
+/// The part of `0..1` where one of the rays from height `z0` to heights `z_lo..=z_hi` lies in
+/// `band`: from where the first enters it to the end if one ends in it, else to where the last
+/// leaves it. Entry and exit move monotonically with the end height, so the two extreme rays
+/// bound the others.
+fn walk_stretch(z0: f32, z_lo: f32, z_hi: f32, band: (f32, f32)) -> Option<(f32, f32)> {
+    let (lo, hi) = band;
+    let (a, b) = (
+        band_stretch(z0, z_lo, lo, hi),
+        band_stretch(z0, z_hi, lo, hi),
+    );
+    let t0 = [a, b].iter().flatten().map(|s| s.0).reduce(f32::min)?;
+    let t1 = if z_lo <= hi && z_hi >= lo {
+        1.0
+    } else {
+        [a, b].iter().flatten().map(|s| s.1).fold(0.0, f32::max)
+    };
+    Some((t0, t1))
+}
+
+/// Rays from the sensor `(su, sv)` at height `z0` to the end cell centre `(eu, ev)` at heights
+/// `z0 + dz_lo ..= z0 + dz_hi`, in window cell units.
 #[derive(Debug, Clone, Copy)]
 struct Segment {
     su: f64,
@@ -214,11 +233,17 @@ struct Segment {
     eu: f64,
     ev: f64,
     z0: f32,
-    dz: f32,
+    dz_lo: f32,
+    dz_hi: f32,
 }
 
-/// Marks [`MISS`] in each cell the ray crosses between parameters `t0` and `t1` (excluding its
-/// end cell) where its height above that cell's ground is within `band`.
+/// Marks [`MISS`] in each cell the rays cross between parameters `t0` and `t1` (excluding their
+/// end cell) where the height of one of them above that cell's ground is within `band`.
+///
+/// A grid walk (Amanatides & Woo) written without data-dependent branches in its loop: which
+/// axis steps next is a coin toss for a diagonal ray, so the step is selected, not branched on.
+/// The walk makes exactly the steps from the start cell to the end cell, so it stays inside the
+/// rectangle the two span.
 fn clear_along(
     ray: &Segment,
     t0: f64,
@@ -229,52 +254,62 @@ fn clear_along(
     marks: &mut [u8],
 ) {
     let (du, dv) = (ray.eu - ray.su, ray.ev - ray.sv);
-    let (mut i, mut j) = (
+    let (i, j) = (
         (ray.su + t0 * du).floor() as i64,
         (ray.sv + t0 * dv).floor() as i64,
     );
     let (ie, je) = (ray.eu.floor() as i64, ray.ev.floor() as i64);
-    let (step_i, step_j) = (if du > 0.0 { 1 } else { -1 }, if dv > 0.0 { 1 } else { -1 });
-    let boundary = |c: i64, step: i64, o: f64, d: f64| {
-        if d == 0.0 {
-            f64::INFINITY
-        } else {
-            ((c + (step > 0) as i64) as f64 - o) / d
+    let (w, h) = (window.width as i64, window.height as i64);
+    let inside = |i: i64, j: i64| i >= 0 && j >= 0 && i < w && j < h;
+    if !inside(i, j) || !inside(ie, je) {
+        return;
+    }
+    let axis = |c: i64, end: i64, o: f64, d: f64, stride: i64| {
+        let steps = (end - c).abs();
+        if steps == 0 || d == 0.0 {
+            return (0, f64::INFINITY, f64::INFINITY, 0);
         }
+        let up = end > c;
+        let boundary = ((c + up as i64) as f64 - o) / d;
+        (
+            steps,
+            boundary,
+            1.0 / d.abs(),
+            if up { stride } else { -stride },
+        )
     };
-    let mut t_i = boundary(i, step_i, ray.su, du);
-    let mut t_j = boundary(j, step_j, ray.sv, dv);
-    let dt_i = if du == 0.0 {
-        f64::INFINITY
-    } else {
-        1.0 / du.abs()
-    };
-    let dt_j = if dv == 0.0 {
-        f64::INFINITY
-    } else {
-        1.0 / dv.abs()
-    };
-    let (w, h) = (window.width as u64, window.height as u64);
+    let (mut ni, mut t_i, dt_i, step_i) = axis(i, ie, ray.su, du, 1);
+    let (mut nj, mut t_j, dt_j, step_j) = axis(j, je, ray.sv, dv, w);
+    let mut k = j * w + i;
     let mut t_enter = t0;
-    for _ in 0..(ie - i).abs() + (je - j).abs() + 2 {
-        if (i, j) == (ie, je) || t_enter >= t1 || i as u64 >= w || j as u64 >= h {
+    for _ in 0..ni + nj {
+        if t_enter >= t1 {
             return;
         }
-        let k = j as usize * window.width + i as usize;
-        let t_mid = 0.5 * (t_enter + t_i.min(t_j).min(1.0));
-        let above = ray.z0 + t_mid as f32 * ray.dz - ground[k];
-        if above >= band.0 && above <= band.1 {
-            marks[k] = MISS;
-        }
-        if t_i < t_j {
-            i += step_i;
-            t_enter = t_i;
-            t_i += dt_i;
+        let exit = t_i.min(t_j);
+        let t_mid = 0.5 * (t_enter + exit.min(1.0));
+        let z = ray.z0 - ground[k as usize];
+        let (low, high) = (z + t_mid as f32 * ray.dz_lo, z + t_mid as f32 * ray.dz_hi);
+        marks[k as usize] |= (high >= band.0 && low <= band.1) as u8 * MISS;
+        let along_i = t_i < t_j;
+        t_enter = exit;
+        k += if along_i { step_i } else { step_j };
+        ni -= along_i as i64;
+        nj -= !along_i as i64;
+        t_i = if !along_i {
+            t_i
+        } else if ni == 0 {
+            f64::INFINITY
         } else {
-            j += step_j;
-            t_enter = t_j;
-            t_j += dt_j;
-        }
+            t_i + dt_i
+        };
+        t_j = if along_i {
+            t_j
+        } else if nj == 0 {
+            f64::INFINITY
+        } else {
+            t_j + dt_j
+        };
     }
 }
 
@@ -312,37 +347,40 @@ pub fn scan_evidence(
             (lo.min(g), hi.max(g))
         });
 
-    // Deduplicate: one ray per (end cell, height step, end kind).
-    let mut rays: Vec<u64> = points
-        .iter()
-        .filter_map(|p| {
-            let (dx, dy) = (p[0] as f64 - sensor.x, p[1] as f64 - sensor.y);
-            let r = (dx * dx + dy * dy).sqrt();
-            let (x, y, z, truncated) = if r > max_range {
-                let f = max_range / r;
-                let z = sensor.z + (p[2] as f64 - sensor.z) * f;
-                (sensor.x + dx * f, sensor.y + dy * f, z, true)
+    // Deduplicate: one ray per (end cell, height step, end kind). Neighbours in a scan often
+    // share their key, so repeats are dropped before the sort.
+    let mut rays: Vec<u64> = Vec::with_capacity(points.len() / 2);
+    let keys = points.iter().filter_map(|p| {
+        let (dx, dy) = (p[0] as f64 - sensor.x, p[1] as f64 - sensor.y);
+        let r = (dx * dx + dy * dy).sqrt();
+        let (x, y, z, truncated) = if r > max_range {
+            let f = max_range / r;
+            let z = sensor.z + (p[2] as f64 - sensor.z) * f;
+            (sensor.x + dx * f, sensor.y + dy * f, z, true)
+        } else {
+            (p[0] as f64, p[1] as f64, p[2] as f64, false)
+        };
+        let index = window.index(cell_of(x, y, res))?;
+        let end = if truncated {
+            End::Nothing
+        } else {
+            let above = p[2] - ground_cells[index];
+            if above < h_min {
+                End::Ground
+            } else if above <= h_max {
+                End::Obstacle
             } else {
-                (p[0] as f64, p[1] as f64, p[2] as f64, false)
-            };
-            let index = window.index(cell_of(x, y, res))?;
-            let end = if truncated {
                 End::Nothing
-            } else {
-                let above = p[2] - ground_cells[index];
-                if above < h_min {
-                    End::Ground
-                } else if above <= h_max {
-                    End::Obstacle
-                } else {
-                    End::Nothing
-                }
-            };
-            let zq =
-                ((z / params.height_step).round() as i64).clamp(-(1 << 20), 1 << 20) + (1 << 20);
-            Some((index as u64) << 24 | (zq as u64) << 2 | end as u64)
-        })
-        .collect();
+            }
+        };
+        let zq = ((z / params.height_step).round() as i64).clamp(-(1 << 20), 1 << 20) + (1 << 20);
+        Some((index as u64) << 24 | (zq as u64) << 2 | end as u64)
+    });
+    for key in keys {
+        if rays.last() != Some(&key) {
+            rays.push(key);
+        }
+    }
     rays.sort_unstable();
     rays.dedup();
 
@@ -352,26 +390,37 @@ pub fn scan_evidence(
     );
     let sz = sensor.z as f32;
     let band = (h_min, clear_max);
-    let chunk = rays
+    // Rays into the same end cell walk the same cells; one walk serves each run of their end
+    // heights with no gap wider than the band (so that, at any point of the walk, the run's
+    // heights there leave no gap the band could fall into unseen).
+    let step = params.height_step as f32;
+    let z_of = |ray: u64| (((ray >> 2) & ((1 << 22) - 1)) as i64 - (1 << 20)) as f32 * step;
+    let mut walks: Vec<(usize, f32, f32)> = Vec::with_capacity(rays.len());
+    for &ray in &rays {
+        let (index, z) = ((ray >> 24) as usize, z_of(ray));
+        match walks.last_mut() {
+            Some((i, _, hi)) if *i == index && z - *hi <= band.1 - band.0 => *hi = z,
+            _ => walks.push((index, z, z)),
+        }
+    }
+    let chunk = walks
         .len()
         .div_ceil(rayon::current_num_threads().max(1))
         .max(1);
-    let marks = rays
+    let marks = walks
         .par_chunks(chunk)
-        .map(|rays| {
+        .map(|walks| {
             let mut marks = vec![0u8; window.len()];
-            for &ray in rays {
-                let index = (ray >> 24) as usize;
-                let z_end = (((ray >> 2) & ((1 << 22) - 1)) as i64 - (1 << 20)) as f32
-                    * params.height_step as f32;
+            for &(index, z_lo, z_hi) in walks {
                 let end_cell = window.cell(index);
                 let (eu, ev) = (
                     (end_cell.0 - window.origin.0) as f64 + 0.5,
                     (end_cell.1 - window.origin.1) as f64 + 0.5,
                 );
-                // Only the stretch where the ray can be in the clearing band anywhere in the
-                // window is traced; each cell then checks its own ground.
-                let Some((t0, t1)) = band_stretch(sz, z_end, g_lo + h_min, g_hi + clear_max) else {
+                // Only the stretch where a ray can be in the clearing band anywhere in the
+                // window is walked; each cell then checks its own ground.
+                let band_anywhere = (g_lo + h_min, g_hi + clear_max);
+                let Some((t0, t1)) = walk_stretch(sz, z_lo, z_hi, band_anywhere) else {
                     continue;
                 };
                 let ray = Segment {
@@ -380,7 +429,8 @@ pub fn scan_evidence(
                     eu,
                     ev,
                     z0: sz,
-                    dz: z_end - sz,
+                    dz_lo: z_lo - sz,
+                    dz_hi: z_hi - sz,
                 };
                 clear_along(
                     &ray,
@@ -457,7 +507,8 @@ mod tests {
             eu: 3.5,
             ev: 1.5,
             z0: 0.5,
-            dz: 0.0,
+            dz_lo: 0.0,
+            dz_hi: 0.0,
         };
         clear_along(&ray, 0.0, 1.0, &(0.3, 1.0), &ground, &window, &mut marks);
         let cleared: Vec<_> = (0..window.len())
@@ -478,6 +529,61 @@ mod tests {
             &mut marks,
         );
         assert!(!marks.contains(&MISS));
+    }
+
+    #[test]
+    fn one_walk_for_a_run_of_end_heights_clears_what_the_rays_clear_one_by_one() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let window = GridWindow::spanning((0, 0), (99, 99), 0.2);
+        // Uneven ground, up to ±0.6 m.
+        let ground: Vec<f32> = (0..window.len())
+            .map(|_| rng.random_range(-0.6..0.6))
+            .collect();
+        let band = (0.3f32, 1.0f32);
+        let anywhere = (-0.6 + band.0, 0.6 + band.1);
+        let (su, sv, sz) = (50.3, 49.6, 1.73f32);
+        let mut compared = 0;
+        for _ in 0..400 {
+            let (eu, ev) = (
+                rng.random_range(0..100) as f64 + 0.5,
+                rng.random_range(0..100) as f64 + 0.5,
+            );
+            // A run of end heights, no gap wider than the band.
+            let mut heights = vec![rng.random_range(-1.0f32..3.0)];
+            for _ in 0..rng.random_range(0..6) {
+                let last = *heights.last().unwrap();
+                heights.push(last + rng.random_range(0.0..band.1 - band.0));
+            }
+            let ray = |lo: f32, hi: f32| Segment {
+                su,
+                sv,
+                eu,
+                ev,
+                z0: sz,
+                dz_lo: lo - sz,
+                dz_hi: hi - sz,
+            };
+            let mut one_by_one = vec![0u8; window.len()];
+            for &z in &heights {
+                if let Some((t0, t1)) = band_stretch(sz, z, anywhere.0, anywhere.1) {
+                    let (t0, t1) = (t0 as f64, t1 as f64);
+                    clear_along(&ray(z, z), t0, t1, &band, &ground, &window, &mut one_by_one);
+                }
+            }
+            let mut together = vec![0u8; window.len()];
+            let (lo, hi) = (heights[0], *heights.last().unwrap());
+            if let Some((t0, t1)) = walk_stretch(sz, lo, hi, anywhere) {
+                let (t0, t1) = (t0 as f64, t1 as f64);
+                clear_along(&ray(lo, hi), t0, t1, &band, &ground, &window, &mut together);
+            }
+            let differ = (0..window.len())
+                .filter(|&k| one_by_one[k] != together[k])
+                .count();
+            assert_eq!(differ, 0, "heights {heights:?} to ({eu}, {ev})");
+            compared += one_by_one.iter().filter(|&&m| m == MISS).count();
+        }
+        assert!(compared > 1000, "the rays cleared cells: {compared}");
     }
 
     #[test]

@@ -36,8 +36,17 @@ impl EvidenceWindows {
     /// For each size N with at least N scans seen: N and the log-odds of the last N scans
     /// combined on `window` (hits and misses summed, then clamped).
     pub fn grids(&self, window: &GridWindow, logodds: &LogOdds) -> Vec<(usize, Vec<i8>)> {
-        let mut hits = vec![0u8; window.len()];
-        let mut misses = vec![0u8; window.len()];
+        let mut hits = vec![0u16; window.len()];
+        let mut misses = vec![0u16; window.len()];
+        // A cell's value depends only on its two counts, each at most the longest window.
+        let side = self.history.len() + 1;
+        let mut values = vec![UNKNOWN; side * side];
+        for h in 0..side {
+            for m in (0..side).filter(|&m| h + m > 0) {
+                values[h * side + m] =
+                    LogOdds::to_cell(logodds.accumulate(0.0, h as u32, m as u32));
+            }
+        }
         let mut out = Vec::new();
         for (n, evidence) in self.history.iter().enumerate() {
             add_overlap(evidence, window, &mut hits, &mut misses);
@@ -45,13 +54,7 @@ impl EvidenceWindows {
                 let cells = hits
                     .iter()
                     .zip(&misses)
-                    .map(|(&h, &m)| {
-                        if h == 0 && m == 0 {
-                            UNKNOWN
-                        } else {
-                            LogOdds::to_cell(logodds.accumulate(0.0, h as u32, m as u32))
-                        }
-                    })
+                    .map(|(&h, &m)| values[h as usize * side + m as usize])
                     .collect();
                 out.push((n + 1, cells));
             }
@@ -61,7 +64,7 @@ impl EvidenceWindows {
 }
 
 /// Counts `evidence`'s marks into the cells of `window` they overlap.
-fn add_overlap(evidence: &ScanEvidence, window: &GridWindow, hits: &mut [u8], misses: &mut [u8]) {
+fn add_overlap(evidence: &ScanEvidence, window: &GridWindow, hits: &mut [u16], misses: &mut [u16]) {
     let src = &evidence.window;
     let i0 = src.origin.0.max(window.origin.0);
     let i1 = (src.origin.0 + src.width as i64).min(window.origin.0 + window.width as i64);
@@ -79,8 +82,8 @@ fn add_overlap(evidence: &ScanEvidence, window: &GridWindow, hits: &mut [u8], mi
             .zip(&mut hits[d..d + run])
             .zip(&mut misses[d..d + run])
         {
-            *h += (m == HIT) as u8;
-            *x += (m == MISS) as u8;
+            *h += (m == HIT) as u16;
+            *x += (m == MISS) as u16;
         }
     }
 }

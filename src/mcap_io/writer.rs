@@ -106,42 +106,78 @@ struct OpenChunk {
     bounds: Option<(u64, u64)>,
 }
 
-/// A chunk compressed, ready to write.
+/// A chunk compressed, ready to write; `spare` is its emptied records buffer, for reuse.
 struct SealedChunk {
     header: records::ChunkHeader,
     data: Vec<u8>,
     indexes: BTreeMap<u16, Vec<MessageIndexEntry>>,
+    spare: Vec<u8>,
 }
 
-fn compress(records: &[u8], compression: Compression, level: u32) -> std::io::Result<Vec<u8>> {
+thread_local! {
+    /// Each compression thread's zstd context and its level: its tables are allocated once,
+    /// not per chunk.
+    static ZSTD: std::cell::RefCell<Option<(i32, zstd::bulk::Compressor<'static>)>> =
+        const { std::cell::RefCell::new(None) };
+}
+
+/// Compresses `records` into `out` (emptied first).
+fn compress(
+    records: &[u8],
+    compression: Compression,
+    level: u32,
+    mut out: Vec<u8>,
+) -> std::io::Result<Vec<u8>> {
+    out.clear();
     match compression {
-        Compression::Zstd => zstd::bulk::compress(records, level as i32),
+        Compression::Zstd => {
+            out.reserve(zstd::zstd_safe::compress_bound(records.len()));
+            ZSTD.with_borrow_mut(|context| {
+                let level = level as i32;
+                if context.as_ref().is_none_or(|(l, _)| *l != level) {
+                    *context = Some((level, zstd::bulk::Compressor::new(level)?));
+                }
+                let (_, compressor) = context.as_mut().expect("set above");
+                compressor.compress_to_buffer(records, &mut out)?;
+                Ok(out)
+            })
+        }
         Compression::Lz4 => {
-            let mut encoder = lz4::EncoderBuilder::new()
-                .level(level)
-                .build(Vec::with_capacity(records.len()))?;
+            let mut encoder = lz4::EncoderBuilder::new().level(level).build(out)?;
             encoder.write_all(records)?;
             let (out, result) = encoder.finish();
             result.map(|_| out)
         }
-        Compression::None => Ok(records.to_vec()),
+        Compression::None => {
+            out.extend_from_slice(records);
+            Ok(out)
+        }
     }
 }
 
-fn seal(chunk: OpenChunk, compression: Compression, level: u32) -> std::io::Result<SealedChunk> {
-    let data = compress(&chunk.records, compression, level)?;
+fn seal(
+    chunk: OpenChunk,
+    compression: Compression,
+    level: u32,
+    out: Vec<u8>,
+) -> std::io::Result<SealedChunk> {
+    let data = compress(&chunk.records, compression, level, out)?;
     let (start, end) = chunk.bounds.unwrap_or((0, 0));
+    let header = records::ChunkHeader {
+        message_start_time: start,
+        message_end_time: end,
+        uncompressed_size: chunk.records.len() as u64,
+        uncompressed_crc: crc32fast::hash(&chunk.records),
+        compression: compression.record_name().into(),
+        compressed_size: data.len() as u64,
+    };
+    let mut spare = chunk.records;
+    spare.clear();
     Ok(SealedChunk {
-        header: records::ChunkHeader {
-            message_start_time: start,
-            message_end_time: end,
-            uncompressed_size: chunk.records.len() as u64,
-            uncompressed_crc: crc32fast::hash(&chunk.records),
-            compression: compression.record_name().into(),
-            compressed_size: data.len() as u64,
-        },
+        header,
         data,
         indexes: chunk.indexes,
+        spare,
     })
 }
 
@@ -173,6 +209,8 @@ pub struct LogWriter {
     sequences: HashMap<u16, u32>,
     chunk: OpenChunk,
     in_flight: VecDeque<mpsc::Receiver<std::io::Result<SealedChunk>>>,
+    /// Emptied chunk buffers, reused: fresh multi-megabyte buffers cost a page fault per 4 KiB.
+    spare: Vec<Vec<u8>>,
     chunk_indexes: Vec<records::ChunkIndex>,
     message_counts: BTreeMap<u16, u64>,
     bounds: Option<(u64, u64)>,
@@ -207,6 +245,7 @@ impl LogWriter {
             sequences: HashMap::new(),
             chunk: OpenChunk::default(),
             in_flight: VecDeque::new(),
+            spare: Vec::new(),
             chunk_indexes: Vec::new(),
             message_counts: BTreeMap::new(),
             bounds: None,
@@ -441,19 +480,35 @@ impl LogWriter {
         }
         // The next chunk's buffer is sized once, not grown by doubling (copies, page faults).
         let next = OpenChunk {
-            records: Vec::with_capacity(self.params.chunk_size as usize + (64 << 10)),
+            records: self.buffer(),
             ..OpenChunk::default()
         };
         let chunk = std::mem::replace(&mut self.chunk, next);
+        let out = self.buffer();
         let (compression, level) = (self.params.compression, self.params.compression_level);
         // On rayon's long-lived threads: a thread per chunk would leave a malloc arena per
         // thread behind, and memory would grow with the log.
         let (done, result) = mpsc::sync_channel(1);
         rayon::spawn(move || {
-            let _ = done.send(seal(chunk, compression, level));
+            let _ = done.send(seal(chunk, compression, level, out));
         });
         self.in_flight.push_back(result);
         Ok(())
+    }
+
+    /// An empty buffer for a chunk: a spare one, or a new one of a chunk's size.
+    fn buffer(&mut self) -> Vec<u8> {
+        self.spare
+            .pop()
+            .unwrap_or_else(|| Vec::with_capacity(self.params.chunk_size as usize + (64 << 10)))
+    }
+
+    /// Keeps `buffer` for a later chunk, up to the buffers the chunks in flight need.
+    fn recycle(&mut self, mut buffer: Vec<u8>) {
+        if self.spare.len() < 2 * self.params.threads + 2 {
+            buffer.clear();
+            self.spare.push(buffer);
+        }
     }
 
     fn write_oldest(&mut self) -> Result<()> {
@@ -478,6 +533,8 @@ impl LogWriter {
         self.sink.write(&head)?;
         self.sink.write(&sealed.data)?;
         let chunk_length = self.sink.position - chunk_start;
+        self.recycle(sealed.data);
+        self.recycle(sealed.spare);
 
         let index_start = self.sink.position;
         let mut message_index_offsets = BTreeMap::new();

@@ -7,7 +7,7 @@ use crate::grid::GridWindow;
 use crate::grid::height_count::{self, ColumnCounts, HeightCountParams};
 use crate::grid::logodds::{LogOdds, LogOddsParams};
 use crate::grid::map::TiledMap;
-use crate::grid::raycast::{self, RaycastParams};
+use crate::grid::raycast::{self, RaycastParams, ScanEvidence};
 use crate::grid::window::EvidenceWindows;
 use crate::math::Point3;
 use crate::pointcloud::Point;
@@ -30,6 +30,38 @@ pub struct ScanGrids {
     pub scan: (GridWindow, Vec<i8>),
     /// `(N, cells)` on the same window for each window size reached.
     pub windows: Vec<(usize, Vec<i8>)>,
+}
+
+/// What one scan says on its own, before it meets the scans before it: the part of mapping
+/// that scans can do in parallel.
+#[derive(Debug, Clone)]
+pub struct Observation {
+    window: GridWindow,
+    evidence: Evidence,
+}
+
+#[derive(Debug, Clone)]
+enum Evidence {
+    Raycast(ScanEvidence),
+    HeightCount(Vec<u64>),
+}
+
+/// One scan of world-frame `points` seen from `sensor`, observed on its own window.
+pub fn observe(params: &MapperParams, points: &[Point], sensor: &Point3<f64>) -> Observation {
+    let window = GridWindow::centred_on(sensor, params.extent, params.resolution);
+    let evidence = match params.method {
+        Method::Raycast => Evidence::Raycast(raycast::scan_evidence(
+            points,
+            sensor,
+            &window,
+            &params.raycast,
+        )),
+        Method::HeightCount => {
+            let bin = params.height_count.height_bin.unwrap_or(params.resolution);
+            Evidence::HeightCount(height_count::voxels(points, params.resolution, bin))
+        }
+    };
+    Observation { window, evidence }
 }
 
 /// Grid parameters of the mapping stage.
@@ -115,13 +147,12 @@ impl Mapper {
         }
     }
 
-    /// Adds one scan of world-frame `points` seen from `sensor`; returns its grids.
-    pub fn add_scan(&mut self, points: &[Point], sensor: &Point3<f64>) -> ScanGrids {
+    /// Adds one scan's [`observe`]d evidence; returns its grids.
+    pub fn add(&mut self, observation: Observation) -> ScanGrids {
         let p = &self.params;
-        let window = GridWindow::centred_on(sensor, p.extent, p.resolution);
-        match &mut self.state {
-            State::Raycast { windows, map } => {
-                let evidence = raycast::scan_evidence(points, sensor, &window, &p.raycast);
+        let window = observation.window;
+        match (&mut self.state, observation.evidence) {
+            (State::Raycast { windows, map }, Evidence::Raycast(evidence)) => {
                 let scan = evidence.to_cells(&self.logodds);
                 map.update(&evidence);
                 windows.push(evidence);
@@ -130,13 +161,14 @@ impl Mapper {
                     windows: windows.grids(&window, &self.logodds),
                 }
             }
-            State::HeightCount {
-                history,
-                windows,
-                map,
-            } => {
-                let bin = p.height_count.height_bin.unwrap_or(p.resolution);
-                let voxels = height_count::voxels(points, p.resolution, bin);
+            (
+                State::HeightCount {
+                    history,
+                    windows,
+                    map,
+                },
+                Evidence::HeightCount(voxels),
+            ) => {
                 let mut alone = ColumnCounts::default();
                 alone.add(&voxels);
                 let scan = alone.grid(&window, p.height_count.min_bins_scan);
@@ -160,6 +192,7 @@ impl Mapper {
                     windows: grids,
                 }
             }
+            _ => unreachable!("observations come from the mapper's own parameters"),
         }
     }
 

@@ -7,6 +7,10 @@
 //!   /tf, /tf_static ──▶ TF buffer
 //!   cloud ──decode──▶ wait for TF ──pose──▶ register ──▶ mapper ──▶ /scanmap/* (+ PNGs)
 //! ```
+//!
+//! Registering, encoding the registered cloud and the scan's own evidence need no other scan:
+//! they run on the thread pool, two scans ahead. The map, the windows and the voxel
+//! cloud then take the scans in order on this thread, so the output does not depend on timing.
 
 mod mapper;
 mod pictures;
@@ -15,7 +19,7 @@ use std::collections::{BTreeMap, VecDeque};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-pub use mapper::{MapperParams, Method, ScanGrids};
+pub use mapper::{MapperParams, Method, Observation, ScanGrids};
 
 use crate::error::{Error, Result};
 use crate::grid::GridWindow;
@@ -138,6 +142,68 @@ struct Pending {
     points: Vec<Point>,
 }
 
+/// Scans registered and observed ahead of the one being finished: enough to keep both cores
+/// busy while the map takes scans in order, few enough to bound memory.
+const IN_FLIGHT: usize = 2;
+
+/// Emptied per-scan buffers, reused: a fresh multi-megabyte buffer costs a page fault per
+/// 4 KiB.
+#[derive(Default)]
+struct Buffers {
+    points: Vec<Vec<Point>>,
+    bytes: Vec<Vec<u8>>,
+}
+
+impl Buffers {
+    /// Keeps a scan's buffers, as many as the scans in flight need.
+    fn recycle(&mut self, points: Vec<Point>, bytes: Vec<u8>) {
+        if self.points.len() <= IN_FLIGHT {
+            self.points.push(points);
+        }
+        if self.bytes.len() <= IN_FLIGHT {
+            self.bytes.push(bytes);
+        }
+    }
+}
+
+/// A posed scan on its way through the thread pool.
+struct InFlight {
+    at: ScanTime,
+    world: String,
+    world_from_sensor: Isometry,
+    prepared: std::sync::mpsc::Receiver<Prepared>,
+}
+
+/// What a scan needs no other scan for: its registered points, their encoded cloud, and its
+/// own evidence for the grids.
+struct Prepared {
+    points: Vec<Point>,
+    observation: Observation,
+    registered: Result<Vec<u8>>,
+}
+
+/// Registers `cloud` with `world_from_sensor`, encodes it, and observes it for the grids.
+fn prepare(
+    cloud: Pending,
+    world_from_sensor: Isometry,
+    world: &str,
+    mapper: &MapperParams,
+    mut bytes: Vec<u8>,
+) -> Prepared {
+    let mut points = cloud.points;
+    register(&mut points, &world_from_sensor);
+    let sensor = Point3::from(world_from_sensor.translation.vector);
+    let observation = mapper::observe(mapper, &points, &sensor);
+    let message = pointcloud::xyzi_cloud(&points, world, cloud.stamp);
+    bytes.reserve(points.len() * 16 + 256);
+    let registered = ros2::cdr::encode_into(&message, &mut bytes).map(|()| bytes);
+    Prepared {
+        points,
+        observation,
+        registered,
+    }
+}
+
 /// Output channel ids of the added topics.
 struct Channels {
     points_world: u16,
@@ -161,6 +227,8 @@ struct Run<'p> {
     voxels: VoxelMap,
     trajectory: Vec<PoseStamped>,
     pending: VecDeque<Pending>,
+    in_flight: VecDeque<InFlight>,
+    buffers: Buffers,
     pictures: Option<PictureDir>,
     summary_warnings: Vec<String>,
     clouds: usize,
@@ -307,6 +375,8 @@ pub fn process(
         voxels: VoxelMap::new(params.voxel),
         trajectory: Vec::new(),
         pending: VecDeque::new(),
+        in_flight: VecDeque::new(),
+        buffers: Buffers::default(),
         pictures,
         summary_warnings: warnings,
         clouds: 0,
@@ -355,6 +425,7 @@ pub fn process(
         Ok(())
     })?;
     run.drain(true, events)?;
+    run.finish_scans()?;
     run.finish(output, started)
 }
 
@@ -429,21 +500,15 @@ fn add_channels(log: &mut LogWriter, windows: &[usize]) -> Result<Channels> {
     })
 }
 
-/// `world_from_sensor` applied to each point, in f64, stored as f32.
-pub fn register(points: &[Point], world_from_sensor: &Isometry) -> Vec<Point> {
+/// `world_from_sensor` applied to each point in place, in f64, stored as f32.
+pub fn register(points: &mut [Point], world_from_sensor: &Isometry) {
     let m = world_from_sensor.to_homogeneous();
-    points
-        .iter()
-        .map(|p| {
-            let (x, y, z) = (p[0] as f64, p[1] as f64, p[2] as f64);
-            [
-                (m[(0, 0)] * x + m[(0, 1)] * y + m[(0, 2)] * z + m[(0, 3)]) as f32,
-                (m[(1, 0)] * x + m[(1, 1)] * y + m[(1, 2)] * z + m[(1, 3)]) as f32,
-                (m[(2, 0)] * x + m[(2, 1)] * y + m[(2, 2)] * z + m[(2, 3)]) as f32,
-                p[3],
-            ]
-        })
-        .collect()
+    for p in points {
+        let (x, y, z) = (p[0] as f64, p[1] as f64, p[2] as f64);
+        p[0] = (m[(0, 0)] * x + m[(0, 1)] * y + m[(0, 2)] * z + m[(0, 3)]) as f32;
+        p[1] = (m[(1, 0)] * x + m[(1, 1)] * y + m[(1, 2)] * z + m[(1, 3)]) as f32;
+        p[2] = (m[(2, 0)] * x + m[(2, 1)] * y + m[(2, 2)] * z + m[(2, 3)]) as f32;
+    }
 }
 
 /// A picture file name for a grid topic and scan: `/scanmap/grid/window_5`, 12 →
@@ -498,7 +563,8 @@ impl Run<'_> {
             return Ok(());
         }
         self.clouds += 1;
-        match decode_cloud(message) {
+        let points = self.buffers.points.pop().unwrap_or_default();
+        match decode_cloud(message, points) {
             Ok((header, points)) => self.pending.push_back(Pending {
                 index: self.clouds - 1,
                 log_time: message.log_time,
@@ -564,6 +630,8 @@ impl Run<'_> {
         world
     }
 
+    /// Poses a cloud and starts its registration and observation on the thread pool; finishes
+    /// the oldest scans in flight beyond [`IN_FLIGHT`].
     fn map_cloud(&mut self, cloud: Pending, events: &mut dyn FnMut(Event)) -> Result<()> {
         let world = self.world_frame_for(&cloud.frame, events);
         let stamp_ns = cloud.stamp.to_nanos();
@@ -581,38 +649,77 @@ impl Run<'_> {
                 return self.fault(message, events);
             }
         };
-        let world_points = register(&cloud.points, &world_from_sensor);
-        let sensor = Point3::from(world_from_sensor.translation.vector);
-        // Grids on one core, the voxel map and the registered cloud's encoding on the other.
-        let (mapper, voxels) = (&mut self.mapper, &mut self.voxels);
-        let extent = self.params.mapper.extent;
-        let (grids, registered) = rayon::join(
-            || mapper.add_scan(&world_points, &sensor),
-            || {
-                voxels.add_near(&world_points, sensor.x, sensor.y, 0.5 * extent);
-                let cloud = pointcloud::xyzi_cloud(&world_points, &world, cloud.stamp);
-                ros2::cdr::encode_with_capacity(&cloud, world_points.len() * 16 + 256)
-            },
-        );
-        self.trajectory.push(PoseStamped {
-            header: Header {
-                stamp: cloud.stamp,
-                frame_id: world.clone(),
-            },
-            pose: (&world_from_sensor).into(),
-        });
-        self.scans += 1;
-        self.points += world_points.len() as u64;
         let at = ScanTime {
             index: cloud.index,
             log_time: cloud.log_time,
             stamp: cloud.stamp,
         };
-        self.write_scan(&at, &registered?, grids)?;
-        if self.scans.is_multiple_of(self.params.map_every.max(1)) {
-            self.publish_map(&at, &world)?;
+        let (sender, prepared) = std::sync::mpsc::sync_channel(1);
+        let mapper = self.params.mapper.clone();
+        let frame = world.clone();
+        let bytes = self.buffers.bytes.pop().unwrap_or_default();
+        rayon::spawn(move || {
+            let _ = sender.send(prepare(cloud, world_from_sensor, &frame, &mapper, bytes));
+        });
+        self.in_flight.push_back(InFlight {
+            at,
+            world,
+            world_from_sensor,
+            prepared,
+        });
+        while self.in_flight.len() > IN_FLIGHT {
+            self.finish_scan()?;
         }
-        self.last_scan = Some(at);
+        Ok(())
+    }
+
+    /// Finishes every scan in flight.
+    fn finish_scans(&mut self) -> Result<()> {
+        while !self.in_flight.is_empty() {
+            self.finish_scan()?;
+        }
+        Ok(())
+    }
+
+    /// Finishes the oldest scan in flight: the map, the windows, the voxels and the trajectory
+    /// take it in, in scan order, and its messages are written.
+    fn finish_scan(&mut self) -> Result<()> {
+        let Some(scan) = self.in_flight.pop_front() else {
+            return Ok(());
+        };
+        let Ok(prepared) = scan.prepared.recv() else {
+            return Err(Error::Log {
+                path: self.input.clone(),
+                message: format!("mapping the cloud at log time {} failed", scan.at.log_time),
+            });
+        };
+        let Prepared {
+            points,
+            observation,
+            registered,
+        } = prepared;
+        let sensor = scan.world_from_sensor.translation.vector;
+        // On this thread: a join would queue behind the pool's work on later scans.
+        let grids = self.mapper.add(observation);
+        let half_extent = 0.5 * self.params.mapper.extent;
+        self.voxels
+            .add_near(&points, sensor.x, sensor.y, half_extent);
+        self.trajectory.push(PoseStamped {
+            header: Header {
+                stamp: scan.at.stamp,
+                frame_id: scan.world.clone(),
+            },
+            pose: (&scan.world_from_sensor).into(),
+        });
+        self.scans += 1;
+        self.points += points.len() as u64;
+        let registered = registered?;
+        self.write_scan(&scan.at, &registered, grids)?;
+        self.buffers.recycle(points, registered);
+        if self.scans.is_multiple_of(self.params.map_every.max(1)) {
+            self.publish_map(&scan.at, &scan.world)?;
+        }
+        self.last_scan = Some(scan.at);
         Ok(())
     }
 
@@ -767,7 +874,10 @@ impl Run<'_> {
 }
 
 /// A cloud's header and its finite points in its own frame, or why not.
-fn decode_cloud(message: &InputMessage<'_>) -> std::result::Result<(Header, Vec<Point>), String> {
+fn decode_cloud(
+    message: &InputMessage<'_>,
+    mut points: Vec<Point>,
+) -> std::result::Result<(Header, Vec<Point>), String> {
     if message.channel.message_encoding != ros2::MESSAGE_ENCODING {
         return Err(format!(
             "message encoding {:?} is not cdr",
@@ -777,7 +887,8 @@ fn decode_cloud(message: &InputMessage<'_>) -> std::result::Result<(Header, Vec<
     let cloud: PointCloud2 =
         ros2::cdr::decode(message.data, PointCloud2::TYPE_NAME).map_err(|e| e.to_string())?;
     let layout = Layout::of(&cloud).map_err(|e| e.to_string())?;
-    Ok((cloud.header.clone(), layout.points(cloud.data)))
+    layout.points_into(cloud.data, &mut points);
+    Ok((cloud.header.clone(), points))
 }
 
 #[cfg(test)]
@@ -802,7 +913,8 @@ mod tests {
                 std::f64::consts::FRAC_PI_2,
             ),
         );
-        let out = register(&[[1.0, 0.0, 0.0, 0.5]], &pose);
+        let mut out = [[1.0, 0.0, 0.0, 0.5]];
+        register(&mut out, &pose);
         assert!(
             (out[0][0] - 1.0).abs() < 1e-6
                 && (out[0][1] - 3.0).abs() < 1e-6

@@ -26,6 +26,15 @@ pub fn encode_with_capacity<T: Serialize>(message: &T, capacity: usize) -> Resul
     Ok(out)
 }
 
+/// Like [`encode`], into `out` (emptied first), reusing its memory.
+pub fn encode_into<T: Serialize>(message: &T, out: &mut Vec<u8>) -> Result<()> {
+    out.clear();
+    out.extend_from_slice(&CDR_LE_HEADER);
+    cdr_encoding::to_writer::<T, LittleEndian, _>(&mut *out, message).map_err(|e| Error::Encode {
+        message: e.to_string(),
+    })
+}
+
 /// Decodes a ROS 2 CDR payload of type `type_name` (named in errors). Declared lengths are
 /// checked against the bytes present before anything is allocated for them.
 pub fn decode<'a, T: Deserialize<'a>>(bytes: &'a [u8], type_name: &str) -> Result<T> {
