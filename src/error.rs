@@ -71,6 +71,9 @@ pub enum Error {
     #[error("cannot encode message: {message}")]
     Encode { message: String },
 
+    /// The Rerun recording could not be started or written.
+    #[error("rerun: {message}")]
+    Viewer { message: String },
     /// A command-line value is out of range or malformed.
     #[error("{name}: {message}")]
     Argument { name: String, message: String },

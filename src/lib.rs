@@ -32,6 +32,8 @@ pub mod process;
 pub mod ros2;
 pub mod synth;
 pub mod tf;
+#[cfg(feature = "rerun")]
+pub mod viz;
 pub mod voxel;
 
 pub use error::{Error, Result};

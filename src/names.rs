@@ -20,6 +20,8 @@ pub const CAMERA_FRAME: &str = "camera_0";
 pub const PROCESS_PREFIX: &str = "/scanmap/";
 /// Each scan registered in the world frame, `sensor_msgs/PointCloud2`.
 pub const POINTS_WORLD_TOPIC: &str = "/scanmap/points_world";
+/// The prefix of every grid topic `process` adds.
+pub const GRID_PREFIX: &str = "/scanmap/grid/";
 /// Each scan's grid, `nav_msgs/OccupancyGrid`.
 pub const GRID_SCAN_TOPIC: &str = "/scanmap/grid/scan";
 /// The cumulative map, `nav_msgs/OccupancyGrid`.

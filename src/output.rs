@@ -61,6 +61,11 @@ impl AtomicFile {
         Ok(BufWriter::with_capacity(1 << 20, file))
     }
 
+    /// Where the file is while it is written (for writers that open it by name).
+    pub fn path(&self) -> &Path {
+        self.temp.path()
+    }
+
     /// Where the file will be once committed.
     pub fn destination(&self) -> &Path {
         &self.destination

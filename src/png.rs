@@ -55,7 +55,7 @@ pub fn map_yaml(image: &str, window: &GridWindow) -> String {
 }
 
 /// A colour ramp from blue (low) through green and yellow to red (high), `t` in 0..=1.
-fn ramp(t: f32) -> Rgb<u8> {
+pub fn ramp(t: f32) -> Rgb<u8> {
     let t = t.clamp(0.0, 1.0);
     let (r, g, b) = if t < 0.5 {
         let u = t * 2.0;

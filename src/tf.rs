@@ -140,6 +140,19 @@ impl TfBuffer {
         chain
     }
 
+    /// The frames fixed (by `/tf_static`) directly below `parent`, each with
+    /// `parent_from_child`, by name.
+    pub fn static_children(&self, parent: &str) -> Vec<(String, Isometry)> {
+        let mut out: Vec<(String, Isometry)> = self
+            .edges
+            .iter()
+            .filter(|(_, e)| e.is_static && e.parent == parent)
+            .filter_map(|(child, e)| Some((child.clone(), e.samples.front()?.1)))
+            .collect();
+        out.sort_by(|a, b| a.0.cmp(&b.0));
+        out
+    }
+
     /// The root of `frame`'s tree (itself if it has no parent).
     pub fn root_of(&self, frame: &str) -> String {
         self.chain(frame.trim_start_matches('/'))

@@ -96,6 +96,31 @@ impl GridWindow {
         )
     }
 
+    /// The window of a world-aligned `grid` (identity orientation, origin on the lattice, data
+    /// of width × height cells), or `None`.
+    pub fn of_message(grid: &OccupancyGrid) -> Option<GridWindow> {
+        let info = &grid.info;
+        // f32 in the message: 0.2 arrives as 0.2000000030; the lattice is metric.
+        let resolution = (info.resolution as f64 * 1e6).round() / 1e6;
+        let (width, height) = (info.width as usize, info.height as usize);
+        let q = &info.origin.orientation;
+        let aligned = (q.w.abs() - 1.0).abs() < 1e-6 && q.x.abs() + q.y.abs() + q.z.abs() < 1e-6;
+        let sized = resolution.is_finite() && resolution > 0.0;
+        if !sized || !aligned || grid.data.len() != width.checked_mul(height)? {
+            return None;
+        }
+        let corner = |o: f64| (o / resolution).round() as i64;
+        Some(GridWindow {
+            resolution,
+            origin: (
+                corner(info.origin.position.x),
+                corner(info.origin.position.y),
+            ),
+            width,
+            height,
+        })
+    }
+
     /// The window as an `OccupancyGrid` header: origin at its lowest corner, identity
     /// orientation, in `frame_id`.
     pub fn to_message(&self, cells: Vec<i8>, frame_id: &str, stamp: Time) -> OccupancyGrid {
@@ -131,5 +156,19 @@ mod tests {
         assert_eq!(w.index(sensor), Some(200 * 400 + 200));
         assert_eq!(w.cell(w.index(sensor).unwrap()), sensor);
         assert_eq!(w.index((w.origin.0 - 1, w.origin.1)), None);
+    }
+
+    #[test]
+    fn a_grid_message_gives_back_its_window_and_a_turned_one_none() {
+        let w = GridWindow::spanning((-7, 12), (30, 20), 0.2);
+        let mut grid = w.to_message(vec![0; w.len()], "world", Time::default());
+        assert_eq!(GridWindow::of_message(&grid), Some(w));
+        grid.info.origin.orientation.z = 0.5;
+        assert_eq!(GridWindow::of_message(&grid), None);
+        let mut short = w.to_message(vec![0; w.len() - 1], "world", Time::default());
+        assert_eq!(GridWindow::of_message(&short), None);
+        short.data.clear();
+        short.info.resolution = 0.0;
+        assert_eq!(GridWindow::of_message(&short), None);
     }
 }

@@ -6,6 +6,8 @@
 //! records are the `mcap` crate's own ([`mcap::records`]), laid out as its writer lays them
 //! out: magic, header, chunks each followed by their message indexes, data end, then a summary
 //! of schemas, channels, statistics and chunk indexes with summary offsets, footer, magic.
+//! Schema and channel records go in the chunk of the first message after them (compressed,
+//! and before the messages that use them); before a chunk copied from an input log, outside.
 
 use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::fs::File;
@@ -211,6 +213,9 @@ pub struct LogWriter {
     in_flight: VecDeque<mpsc::Receiver<std::io::Result<SealedChunk>>>,
     /// Emptied chunk buffers, reused: fresh multi-megabyte buffers cost a page fault per 4 KiB.
     spare: Vec<Vec<u8>>,
+    /// Schema and channel records not yet written: they go in the next chunk that has a
+    /// message (so a streaming reader meets them first, and they are compressed).
+    pending: Vec<u8>,
     chunk_indexes: Vec<records::ChunkIndex>,
     message_counts: BTreeMap<u16, u64>,
     bounds: Option<(u64, u64)>,
@@ -246,6 +251,7 @@ impl LogWriter {
             chunk: OpenChunk::default(),
             in_flight: VecDeque::new(),
             spare: Vec::new(),
+            pending: Vec::new(),
             chunk_indexes: Vec::new(),
             message_counts: BTreeMap::new(),
             bounds: None,
@@ -293,7 +299,7 @@ impl LogWriter {
                 })
             };
         }
-        self.sink.write(&record).map_err(|e| self.io_error(e))?;
+        self.pending.extend_from_slice(&record);
         self.schemas.insert(id, record);
         self.schema_ids.entry(key).or_insert(id);
         Ok(())
@@ -356,9 +362,7 @@ impl LogWriter {
                 })
             };
         }
-        let mut record = Vec::new();
-        push_record(&mut record, op::CHANNEL, &body(&channel));
-        self.sink.write(&record).map_err(|e| self.io_error(e))?;
+        push_record(&mut self.pending, op::CHANNEL, &body(&channel));
         self.channels.insert(id, channel);
         Ok(id)
     }
@@ -372,6 +376,7 @@ impl LogWriter {
         chunk: &[u8],
         message_indexes: &[u8],
     ) -> Result<()> {
+        self.write_pending()?;
         let start = self.sink.position;
         self.sink.write(chunk).map_err(|e| self.io_error(e))?;
         self.sink
@@ -435,6 +440,8 @@ impl LogWriter {
             self.seal_chunk()?;
         }
         let chunk = &mut self.chunk;
+        // Schemas and channels go in the chunk of the first message after them, compressed.
+        chunk.records.append(&mut self.pending);
         chunk
             .indexes
             .entry(channel_id)
@@ -494,6 +501,16 @@ impl LogWriter {
         });
         self.in_flight.push_back(result);
         Ok(())
+    }
+
+    /// Writes the schema and channel records no chunk has taken yet, outside any chunk: before
+    /// a copied chunk that may use them, or at the end.
+    fn write_pending(&mut self) -> Result<()> {
+        if self.pending.is_empty() {
+            return Ok(());
+        }
+        let pending = std::mem::take(&mut self.pending);
+        self.sink.write(&pending).map_err(|e| self.io_error(e))
     }
 
     /// An empty buffer for a chunk: a spare one, or a new one of a chunk's size.
@@ -569,6 +586,7 @@ impl LogWriter {
         while !self.in_flight.is_empty() {
             self.write_oldest()?;
         }
+        self.write_pending()?;
         self.write_summary().map_err(|e| self.io_error(e))?;
         self.sink.out.flush().map_err(|e| self.io_error(e))?;
         let size = self.sink.position;

@@ -170,6 +170,7 @@ impl Buffers {
 struct InFlight {
     at: ScanTime,
     world: String,
+    frame: String,
     world_from_sensor: Isometry,
     prepared: std::sync::mpsc::Receiver<Prepared>,
 }
@@ -217,6 +218,7 @@ struct Channels {
 /// The whole run's state.
 struct Run<'p> {
     params: &'p ProcessParams,
+    observer: Option<&'p mut dyn Observer>,
     input: PathBuf,
     cloud_topic: String,
     world_frame: Option<String>,
@@ -253,7 +255,7 @@ struct ScanTime {
 }
 
 /// The cloud topic: `wanted`, else the only PointCloud2 topic; an error lists the candidates.
-fn choose_cloud_topic(
+pub(crate) fn choose_cloud_topic(
     summary: &mcap::Summary,
     wanted: Option<&str>,
     path: &Path,
@@ -322,12 +324,50 @@ fn is_type(name: &str, type_name: &str) -> bool {
     name == type_name || name == type_name.replacen("/msg/", "/", 1)
 }
 
+/// What a run shows as it goes, beside the log it writes: a viewer (`scanmap::viz`, with the
+/// `rerun` feature). Called in scan order, with each scan's index among the clouds and stamp.
+pub trait Observer {
+    /// The world and sensor frames, and the frames fixed below the sensor as
+    /// `(child, sensor_from_child)`; once, at the first scan.
+    fn frames(&mut self, world: &str, sensor: &str, fixed: &[(String, Isometry)]) -> Result<()>;
+    /// A scan posed and registered: `points` are in the world frame.
+    fn scan(
+        &mut self,
+        index: usize,
+        stamp_ns: u64,
+        world_from_sensor: &Isometry,
+        points: &[Point],
+    ) -> Result<()>;
+    /// A grid written on `topic`.
+    fn grid(
+        &mut self,
+        index: usize,
+        stamp_ns: u64,
+        topic: &str,
+        window: &GridWindow,
+        cells: &[i8],
+    ) -> Result<()>;
+    /// An increment of the voxel map cloud.
+    fn map_points(&mut self, index: usize, stamp_ns: u64, points: &[Point]) -> Result<()>;
+}
+
 /// Processes the log at `input` into `output`.
 pub fn process(
     input: &Path,
     output: &Path,
     params: &ProcessParams,
     events: &mut dyn FnMut(Event),
+) -> Result<ProcessSummary> {
+    process_observed(input, output, params, events, None)
+}
+
+/// [`process`], showing each scan to `observer` too.
+pub fn process_observed<'a>(
+    input: &Path,
+    output: &Path,
+    params: &'a ProcessParams,
+    events: &mut dyn FnMut(Event),
+    observer: Option<&'a mut dyn Observer>,
 ) -> Result<ProcessSummary> {
     let started = Instant::now();
     let reader = LogReader::open(input)?;
@@ -365,6 +405,7 @@ pub fn process(
 
     let mut run = Run {
         params,
+        observer,
         input: input.into(),
         cloud_topic,
         world_frame: params.world_frame.clone(),
@@ -656,6 +697,7 @@ impl Run<'_> {
         };
         let (sender, prepared) = std::sync::mpsc::sync_channel(1);
         let mapper = self.params.mapper.clone();
+        let sensor_frame = cloud.frame.clone();
         let frame = world.clone();
         let bytes = self.buffers.bytes.pop().unwrap_or_default();
         rayon::spawn(move || {
@@ -664,6 +706,7 @@ impl Run<'_> {
         self.in_flight.push_back(InFlight {
             at,
             world,
+            frame: sensor_frame,
             world_from_sensor,
             prepared,
         });
@@ -711,6 +754,14 @@ impl Run<'_> {
             },
             pose: (&scan.world_from_sensor).into(),
         });
+        if let Some(observer) = self.observer.as_deref_mut() {
+            let stamp = scan.at.stamp.to_nanos();
+            if self.scans == 0 {
+                let fixed = self.tf.static_children(&scan.frame);
+                observer.frames(&scan.world, &scan.frame, &fixed)?;
+            }
+            observer.scan(scan.at.index, stamp, &scan.world_from_sensor, &points)?;
+        }
         self.scans += 1;
         self.points += points.len() as u64;
         let registered = registered?;
@@ -734,6 +785,9 @@ impl Run<'_> {
     ) -> Result<()> {
         if let Some(pictures) = &mut self.pictures {
             pictures.grid(&picture_name(topic, at.index), window, &cells)?;
+        }
+        if let Some(observer) = self.observer.as_deref_mut() {
+            observer.grid(at.index, at.stamp.to_nanos(), topic, window, &cells)?;
         }
         let world = self
             .world_frame
@@ -770,6 +824,9 @@ impl Run<'_> {
     fn publish_map_points(&mut self, at: &ScanTime, world: &str, points: &[Point]) -> Result<()> {
         if let Some(view) = &mut self.top_view {
             view.add(points);
+        }
+        if let Some(observer) = self.observer.as_deref_mut() {
+            observer.map_points(at.index, at.stamp.to_nanos(), points)?;
         }
         let cloud = pointcloud::xyzi_cloud(points, world, at.stamp);
         let data = ros2::cdr::encode_with_capacity(&cloud, points.len() * 16 + 256)?;
@@ -874,7 +931,7 @@ impl Run<'_> {
 }
 
 /// A cloud's header and its finite points in its own frame, or why not.
-fn decode_cloud(
+pub(crate) fn decode_cloud(
     message: &InputMessage<'_>,
     mut points: Vec<Point>,
 ) -> std::result::Result<(Header, Vec<Point>), String> {

@@ -1,5 +1,8 @@
 //! Command-line arguments and what each subcommand prints.
 
+mod batch;
+mod view;
+
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -11,7 +14,9 @@ use indicatif::{ProgressBar, ProgressStyle};
 use scanmap::convert::{ConvertParams, ConvertSummary, convert};
 use scanmap::kitti::{Sequence, SequenceOptions};
 use scanmap::mcap_io::{Compression, WriterParams, log_info};
-use scanmap::process::{Event, MapperParams, Method, ProcessParams, ProcessSummary, process};
+use scanmap::process::{
+    Event, MapperParams, Method, ProcessParams, ProcessSummary, process_observed,
+};
 use scanmap::synth::{LidarParams, SynthParams, write_sequence};
 
 /// LiDAR logs into MCAP, and maps out of them.
@@ -32,6 +37,8 @@ enum Command {
     Process(ProcessArgs),
     /// Generate a synthetic KITTI sequence with ground truth.
     Synth(SynthArgs),
+    /// Show a converted or processed log in Rerun: scans, poses, the path, grids, the voxel map.
+    View(view::ViewArgs),
     /// Run the whole job on built-in synthetic data and say where the results are.
     Demo(DemoArgs),
 }
@@ -107,11 +114,23 @@ struct ConvertArgs {
 
 #[derive(Debug, Args)]
 struct ProcessArgs {
-    /// The ROS 2 MCAP log to read (PointCloud2 + TF).
-    input: PathBuf,
+    /// The ROS 2 MCAP logs to read (PointCloud2 + TF): one with -o, any number with --out-dir.
+    #[arg(required = true, num_args = 1..)]
+    input: Vec<PathBuf>,
     /// The MCAP log to write: every input message plus the /scanmap/ topics.
-    #[arg(long, short)]
-    output: PathBuf,
+    #[arg(
+        long,
+        short,
+        required_unless_present = "out_dir",
+        conflicts_with = "out_dir"
+    )]
+    output: Option<PathBuf>,
+    /// Process a batch: each input's output goes here, under the input's file name.
+    #[arg(long)]
+    out_dir: Option<PathBuf>,
+    /// Logs processed at once in a batch. They share one thread pool; memory grows with N.
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u64).range(1..=64))]
+    jobs: u64,
     /// The PointCloud2 topic (default: the log's only one).
     #[arg(long)]
     cloud_topic: Option<String>,
@@ -133,6 +152,9 @@ struct ProcessArgs {
     /// Publish the map and trajectory every K scans (and after the last).
     #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..))]
     map_every: u64,
+    /// Also log to Rerun as it maps: save:OUT.rrd, spawn, connect or connect:URL.
+    #[arg(long, value_name = "TARGET")]
+    rerun: Option<String>,
     /// Voxel size of the accumulated map cloud in metres.
     #[arg(long, default_value_t = 0.2)]
     voxel: f64,
@@ -260,6 +282,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         Command::Process(args) => run_process(args),
         Command::Info(args) => run_info(args),
         Command::Synth(args) => run_synth(args),
+        Command::View(args) => view::run_view(args),
         Command::Demo(args) => run_demo(args),
     }
 }
@@ -348,12 +371,46 @@ fn run_convert(args: ConvertArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-fn process_log(args: &ProcessArgs) -> Result<ProcessSummary> {
-    let params = args.params()?;
-    let bar = progress_bar(0, args.out.quiet || args.out.json, "process");
-    let summary = process(
-        &args.input,
-        &args.output,
+/// One log of a `process` run: what to read and where its outputs go.
+struct Job {
+    input: PathBuf,
+    output: PathBuf,
+    png_dir: Option<PathBuf>,
+}
+
+impl ProcessArgs {
+    /// The single log to process (without --out-dir).
+    fn job(&self) -> Result<Job> {
+        let (Some(output), [input]) = (&self.output, self.input.as_slice()) else {
+            bail!("several inputs need --out-dir DIR (and -o names a single output)");
+        };
+        Ok(Job {
+            input: input.clone(),
+            output: output.clone(),
+            png_dir: self.png_dir.clone(),
+        })
+    }
+}
+
+/// Processes one log, with a progress bar if `bar`; warnings go to stderr after `label`.
+fn process_log(args: &ProcessArgs, job: &Job, bar: bool, label: &str) -> Result<ProcessSummary> {
+    let mut params = args.params()?;
+    params.png_dir = job.png_dir.clone();
+    #[cfg(feature = "rerun")]
+    let mut logger = args.rerun.as_deref().map(view::scene_logger).transpose()?;
+    #[cfg(feature = "rerun")]
+    let observer = logger
+        .as_mut()
+        .map(|l| l as &mut dyn scanmap::process::Observer);
+    #[cfg(not(feature = "rerun"))]
+    let observer = match args.rerun {
+        Some(_) => return Err(view::no_rerun()),
+        None => None,
+    };
+    let bar = progress_bar(0, !bar || args.out.quiet || args.out.json, "process");
+    let summary = process_observed(
+        &job.input,
+        &job.output,
         &params,
         &mut |event| match event {
             Event::Progress { done, total } => {
@@ -362,17 +419,32 @@ fn process_log(args: &ProcessArgs) -> Result<ProcessSummary> {
                 }
                 bar.set_position(done as u64);
             }
-            Event::Warning(w) => bar.suspend(|| eprintln!("warning: {w}")),
+            Event::Warning(w) => bar.suspend(|| eprintln!("{label}warning: {w}")),
         },
+        observer,
     )
     .with_context(|| {
         format!(
             "cannot process {} into {}",
-            args.input.display(),
-            args.output.display()
+            job.input.display(),
+            job.output.display()
         )
     })?;
     bar.finish_and_clear();
+    #[cfg(feature = "rerun")]
+    if let Some(logger) = logger
+        && let Some(rrd) = logger
+            .finish()
+            .context("cannot finish the Rerun recording")?
+        && !args.out.quiet
+        && !args.out.json
+    {
+        println!(
+            "wrote {} (open it with: rerun {})",
+            rrd.display(),
+            rrd.display()
+        );
+    }
     Ok(summary)
 }
 
@@ -404,7 +476,10 @@ fn print_process_summary(summary: &ProcessSummary, out: &OutputFlags) -> Result<
 
 fn run_process(args: ProcessArgs) -> Result<ExitCode> {
     bound_allocator();
-    let summary = process_log(&args)?;
+    if args.out_dir.is_some() {
+        return batch::run(&args);
+    }
+    let summary = process_log(&args, &args.job()?, true, "")?;
     print_process_summary(&summary, &args.out)?;
     Ok(ExitCode::SUCCESS)
 }
@@ -500,8 +575,10 @@ fn run_demo(args: DemoArgs) -> Result<ExitCode> {
             .with_context(|| format!("cannot clear {}", pictures.display()))?;
     }
     let process_args = ProcessArgs {
-        input: log.clone(),
-        output: processed.clone(),
+        input: vec![log.clone()],
+        output: Some(processed.clone()),
+        out_dir: None,
+        jobs: 1,
         cloud_topic: None,
         world_frame: None,
         resolution: 0.2,
@@ -512,13 +589,15 @@ fn run_demo(args: DemoArgs) -> Result<ExitCode> {
         voxel: 0.2,
         png_dir: Some(pictures.clone()),
         strict: false,
+        rerun: cfg!(feature = "rerun")
+            .then(|| format!("save:{}", args.out.join("demo.rrd").display())),
         log: default_log(),
         out: OutputFlags {
             quiet: false,
             json: false,
         },
     };
-    let summary = process_log(&process_args)?;
+    let summary = process_log(&process_args, &process_args.job()?, true, "")?;
     print!("3. ");
     print_process_summary(&summary, &process_args.out)?;
 
@@ -538,6 +617,12 @@ fn run_demo(args: DemoArgs) -> Result<ExitCode> {
         processed.display()
     );
     println!("Inspect them:    scanmap info {}", processed.display());
+    if cfg!(feature = "rerun") {
+        println!(
+            "Scrub through it: rerun {}   (pip install rerun-sdk==0.36.3)",
+            args.out.join("demo.rrd").display()
+        );
+    }
     Ok(ExitCode::SUCCESS)
 }
 

@@ -1,0 +1,83 @@
+//! Micro-benchmarks of `process`'s hot stages on one simulated KITTI-size scan (125k points):
+//! PointCloud2 decode, registration, grid binning (the report's height count), ray casting,
+//! the map update and encoding the registered cloud.
+//!
+//!     cargo bench --bench stages [-- FILTER]
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use std::hint::black_box;
+
+use scanmap::grid::GridWindow;
+use scanmap::grid::height_count;
+use scanmap::grid::logodds::{LogOdds, LogOddsParams};
+use scanmap::grid::map::TiledMap;
+use scanmap::grid::raycast::{RaycastParams, scan_evidence};
+use scanmap::math::Point3;
+use scanmap::pointcloud::{Layout, xyzi_cloud};
+use scanmap::process::register;
+use scanmap::ros2::{self, PointCloud2, RosMessage, Time};
+use scanmap::synth::{self, LidarParams, SynthParams};
+
+fn stages(c: &mut Criterion) {
+    let params = SynthParams {
+        scans: 1,
+        ..SynthParams::default()
+    };
+    let world = synth::world(&params);
+    let pose = world.world_from_lidar[0];
+    let scan = synth::simulate(&world.scene, &pose, &LidarParams::default(), 1);
+    let n = scan.points.len() as u64;
+    let encoded =
+        ros2::cdr::encode(&xyzi_cloud(&scan.points, "velodyne", Time::default())).unwrap();
+    let mut registered = scan.points.clone();
+    register(&mut registered, &pose);
+    let sensor = Point3::from(pose.translation.vector);
+    let window = GridWindow::centred_on(&sensor, 80.0, 0.2);
+    let raycast = RaycastParams::default();
+    let evidence = scan_evidence(&registered, &sensor, &window, &raycast);
+
+    let mut group = c.benchmark_group("scan");
+    group.throughput(Throughput::Elements(n));
+    group.bench_function("decode PointCloud2", |b| {
+        let mut out = Vec::new();
+        b.iter(|| {
+            let cloud: PointCloud2 =
+                ros2::cdr::decode(black_box(&encoded), PointCloud2::TYPE_NAME).unwrap();
+            Layout::of(&cloud)
+                .unwrap()
+                .points_into(cloud.data, &mut out);
+            out.len()
+        })
+    });
+    group.bench_function("register", |b| {
+        let mut points = scan.points.clone();
+        b.iter(|| register(black_box(&mut points), &pose))
+    });
+    group.bench_function("height-count binning", |b| {
+        b.iter(|| height_count::voxels(black_box(&registered), 0.2, 0.2).len())
+    });
+    group.bench_function("ray casting", |b| {
+        b.iter(|| scan_evidence(black_box(&registered), &sensor, &window, &raycast))
+    });
+    group.bench_function("map update", |b| {
+        let logodds = LogOdds::from(LogOddsParams::default());
+        let mut map = TiledMap::new(0.2, logodds);
+        b.iter(|| map.update(black_box(&evidence)))
+    });
+    group.bench_function("encode registered cloud", |b| {
+        let mut out = Vec::new();
+        b.iter(|| {
+            let cloud = xyzi_cloud(black_box(&registered), "world", Time::default());
+            ros2::cdr::encode_into(&cloud, &mut out).unwrap();
+            out.len()
+        })
+    });
+    group.finish();
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().sample_size(20);
+    targets = stages
+}
+criterion_main!(benches);

@@ -1,0 +1,142 @@
+//! `scanmap process A.mcap B.mcap … --out-dir DIR [--jobs N]`: a batch of logs, N at a time.
+//! One bad log does not stop the others; each gets a line saying how it went, and the exit
+//! status says whether any failed.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use anyhow::{Context, Result, bail};
+
+use super::{Job, ProcessArgs, process_log};
+
+/// How one log of the batch went.
+#[derive(Debug, serde::Serialize)]
+struct Outcome {
+    input: PathBuf,
+    output: PathBuf,
+    ok: bool,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    summary: Option<scanmap::process::ProcessSummary>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    error: Option<String>,
+}
+
+/// The jobs of a batch: each input's output in `out_dir` under its file name (and its
+/// pictures in `PNG_DIR/<stem>/`). Refused before anything runs: two inputs with one name, or
+/// an output that would replace its input.
+fn jobs(args: &ProcessArgs, out_dir: &std::path::Path) -> Result<Vec<Job>> {
+    std::fs::create_dir_all(out_dir)
+        .with_context(|| format!("cannot create --out-dir {}", out_dir.display()))?;
+    let mut names = BTreeMap::new();
+    let mut jobs = Vec::new();
+    for input in &args.input {
+        let Some(name) = input.file_name() else {
+            bail!("{}: not a file name", input.display());
+        };
+        if let Some(other) = names.insert(name.to_owned(), input.clone()) {
+            bail!(
+                "{} and {} would both be written to {}",
+                other.display(),
+                input.display(),
+                out_dir.join(name).display()
+            );
+        }
+        let output = out_dir.join(name);
+        let same = |a: &std::path::Path, b: &std::path::Path| matches!((a.canonicalize(), b.canonicalize()), (Ok(a), Ok(b)) if a == b);
+        if same(input, &output) {
+            bail!(
+                "{}: --out-dir is the input's own folder; the output would replace it",
+                input.display()
+            );
+        }
+        let stem = input.file_stem().unwrap_or(name);
+        jobs.push(Job {
+            input: input.clone(),
+            output,
+            png_dir: args.png_dir.as_ref().map(|d| d.join(stem)),
+        });
+    }
+    if let Some(dir) = &args.png_dir {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("cannot create --png-dir {}", dir.display()))?;
+    }
+    Ok(jobs)
+}
+
+/// Runs the batch.
+pub(super) fn run(args: &ProcessArgs) -> Result<ExitCode> {
+    let out_dir = args.out_dir.as_deref().expect("a batch has --out-dir");
+    if args.rerun.is_some() {
+        bail!("--rerun shows one log; a batch has several (process them one by one to watch)");
+    }
+    let jobs = jobs(args, out_dir)?;
+    let next = AtomicUsize::new(0);
+    let outcomes: Mutex<Vec<(usize, Outcome)>> = Mutex::new(Vec::new());
+    let workers = (args.jobs as usize).clamp(1, jobs.len().max(1));
+    let (quiet, json) = (args.out.quiet, args.out.json);
+    std::thread::scope(|scope| {
+        for _ in 0..workers {
+            scope.spawn(|| {
+                loop {
+                    let k = next.fetch_add(1, Ordering::Relaxed);
+                    let Some(job) = jobs.get(k) else { break };
+                    let label = format!("{}: ", job.input.display());
+                    let result = process_log(args, job, false, &label);
+                    let outcome = Outcome {
+                        input: job.input.clone(),
+                        output: job.output.clone(),
+                        ok: result.is_ok(),
+                        error: result.as_ref().err().map(|e| format!("{e:#}")),
+                        summary: result.ok(),
+                    };
+                    match (&outcome.summary, &outcome.error) {
+                        (Some(s), _) if !quiet && !json => println!(
+                            "ok      {} -> {}: {} of {} clouds mapped, {:.1} MB in {:.2} s",
+                            s.input.display(),
+                            s.output.display(),
+                            s.scans,
+                            s.clouds,
+                            s.output_bytes as f64 / 1e6,
+                            s.seconds
+                        ),
+                        (_, Some(e)) if !json => {
+                            eprintln!("FAILED  {}: {e}", outcome.input.display())
+                        }
+                        _ => {}
+                    }
+                    outcomes
+                        .lock()
+                        .expect("no worker panics")
+                        .push((k, outcome));
+                }
+            });
+        }
+    });
+    let mut outcomes = outcomes.into_inner().expect("no worker panics");
+    outcomes.sort_by_key(|(k, _)| *k);
+    let failed = outcomes.iter().filter(|(_, o)| !o.ok).count();
+    if json {
+        let list: Vec<&Outcome> = outcomes.iter().map(|(_, o)| o).collect();
+        println!("{}", serde_json::to_string_pretty(&list)?);
+    } else if !quiet || failed > 0 {
+        println!(
+            "{} of {} logs processed into {}{}",
+            outcomes.len() - failed,
+            outcomes.len(),
+            out_dir.display(),
+            if failed > 0 {
+                format!("; {failed} failed")
+            } else {
+                String::new()
+            }
+        );
+    }
+    Ok(if failed > 0 {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    })
+}

@@ -1,0 +1,60 @@
+//! Every entity path, timeline and colour scanmap logs to Rerun, in one place.
+
+/// The scan index timeline: 0 for the first cloud.
+pub const SCAN_TIMELINE: &str = "scan";
+/// The log-time timeline, ns since the epoch (the stamps of the clouds).
+pub const TIME_TIMELINE: &str = "time";
+
+/// The world frame: z up, static view coordinates.
+pub const WORLD: &str = "world";
+/// The sensor pose, a transform per scan; fixed frames (cameras) hang below it.
+pub const SENSOR: &str = "world/sensor";
+/// The current scan in the world.
+pub const SCAN_POINTS: &str = "world/scan";
+/// The path so far, republished every few scans.
+pub const TRAJECTORY: &str = "world/trajectory";
+/// The path since its last republication, to the current pose.
+pub const TRAJECTORY_RECENT: &str = "world/trajectory/recent";
+/// Grids placed in the world, one entity per grid topic (`grid/scan`, `grid/window_5`, …).
+pub const GRIDS: &str = "world/grid";
+/// The voxel map cloud, one child entity per increment.
+pub const MAP_POINTS: &str = "world/map_points";
+/// The cumulative map as an image, north up, for the 2D view.
+pub const MAP_IMAGE: &str = "map";
+/// Frames and fixed transforms, as text.
+pub const CALIBRATION: &str = "calibration";
+
+/// The grid entity for a `process` grid topic: `/scanmap/grid/window_5` → `world/grid/window_5`.
+pub fn grid_entity(topic: &str) -> String {
+    let name = topic.rsplit('/').next().unwrap_or(topic);
+    format!("{GRIDS}/{name}")
+}
+
+/// The entity of the `k`-th voxel map increment.
+pub fn map_points_entity(k: usize) -> String {
+    format!("{MAP_POINTS}/{k:05}")
+}
+
+/// Radius of a scan point, m.
+pub const POINT_RADIUS: f32 = 0.03;
+/// Radius of a voxel map point, m: about half a voxel.
+pub const MAP_POINT_RADIUS: f32 = 0.08;
+/// The path's colour (amber) and line radius, m.
+pub const TRAJECTORY_COLOR: [u8; 3] = [255, 176, 0];
+/// Radius of the path's line, m.
+pub const TRAJECTORY_RADIUS: f32 = 0.08;
+/// Length of the sensor's axes, m.
+pub const AXIS_LENGTH: f32 = 1.5;
+/// Heights below and above the sensor that the height colours span, m.
+pub const HEIGHT_SPAN: (f32, f32) = (-2.2, 1.5);
+/// How far below the sensor's ground estimate each kind of grid is drawn, m, so that they do not
+/// fight: the map lowest, the scan's grid on top. Draw orders follow the same order.
+pub const GRID_DROP: [(&str, f32); 3] = [("map", 0.06), ("window", 0.04), ("scan", 0.02)];
+/// Opacity of the scan's grid, drawn over the map.
+pub const GRID_OPACITY: f32 = 0.7;
+/// Opacity of the window grids, between the map and the scan's grid.
+pub const WINDOW_OPACITY: f32 = 0.4;
+/// Playback rate of the `scan` timeline, scans a second (a 10 Hz LiDAR in real time).
+pub const SCAN_FPS: f64 = 10.0;
+/// Republish the whole path every this many scans.
+pub const TRAJECTORY_EVERY: usize = 10;

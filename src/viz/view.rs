@@ -1,0 +1,243 @@
+//! `scanmap view`: a converted or a processed log, shown in Rerun.
+//!
+//! Two passes over the log: the first reads TF and where each cloud is (log time, stamp,
+//! frame), the second logs each scan posed from TF. A processed log (one with
+//! `/scanmap/points_world`) brings its registered clouds, grids and voxel map; a converted one
+//! is registered here, and has no grids (run `process`, or `process --rerun`, for those).
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use super::logger::{LoggerParams, SceneLogger, Sink};
+use crate::error::{Error, Result};
+use crate::grid::GridWindow;
+use crate::mcap_io::{InputMessage, LogEvent, LogReader};
+use crate::names::{self, WORLD_FRAME};
+use crate::process;
+use crate::ros2::{self, OccupancyGrid, PointCloud2, RosMessage, TFMessage};
+use crate::tf::{TfBuffer, TfParams};
+
+/// What `view` reads and shows.
+#[derive(Debug, Clone, Default)]
+pub struct ViewParams {
+    /// The cloud topic; default the log's only PointCloud2 topic (but `process`'s own).
+    pub cloud_topic: Option<String>,
+    /// The fixed frame; default `world`, or the root of the clouds' TF tree.
+    pub world_frame: Option<String>,
+    /// Display options.
+    pub logger: LoggerParams,
+}
+
+/// What a `view` run logged.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ViewSummary {
+    /// The log read.
+    pub input: PathBuf,
+    /// The `.rrd` written, if saving.
+    pub output: Option<PathBuf>,
+    /// Whether the log was processed (its grids and registered clouds were shown).
+    pub processed: bool,
+    /// Scans logged.
+    pub scans: usize,
+    /// Points logged.
+    pub points: u64,
+    /// Grids logged.
+    pub grids: usize,
+    /// Clouds skipped for want of a pose.
+    pub unposed: usize,
+    /// Wall time.
+    pub seconds: f64,
+    /// Every warning, in order.
+    pub warnings: Vec<String>,
+}
+
+/// Where a cloud of the log is.
+#[derive(Debug, Clone)]
+struct Cloud {
+    index: usize,
+    stamp_ns: u64,
+    frame: String,
+}
+
+/// Logs the log at `input` to `sink`; `warn` hears each warning as it happens.
+pub fn view(
+    input: &Path,
+    sink: &Sink,
+    params: &ViewParams,
+    warn: &mut dyn FnMut(&str),
+) -> Result<ViewSummary> {
+    let started = Instant::now();
+    let reader = LogReader::open(input)?;
+    let cloud_topic =
+        process::choose_cloud_topic(reader.summary(), params.cloud_topic.as_deref(), input)?;
+    let processed = reader
+        .summary()
+        .channels
+        .values()
+        .any(|c| c.topic == names::POINTS_WORLD_TOPIC);
+    let mut warnings = Vec::new();
+    let mut note = |message: String, warnings: &mut Vec<String>| {
+        warn(&message);
+        warnings.push(message);
+    };
+
+    // Pass 1: the whole TF history, and each cloud's stamp and frame by log time.
+    let mut tf = TfBuffer::new(TfParams {
+        history_ns: u64::MAX,
+        ..TfParams::default()
+    });
+    let mut clouds: HashMap<u64, Cloud> = HashMap::new();
+    reader.for_each(|event| {
+        let LogEvent::Message(message) = event else {
+            return Ok(());
+        };
+        let topic = message.channel.topic.as_str();
+        if topic == names::TF_TOPIC || topic == names::TF_STATIC_TOPIC {
+            match ros2::cdr::decode::<TFMessage>(message.data, TFMessage::TYPE_NAME) {
+                Ok(m) => tf.insert(&m, topic == names::TF_STATIC_TOPIC),
+                Err(e) => note(
+                    format!("{topic} at log time {}: skipped: {e}", message.log_time),
+                    &mut warnings,
+                ),
+            }
+        } else if topic == cloud_topic {
+            match ros2::cdr::decode::<PointCloud2>(message.data, PointCloud2::TYPE_NAME) {
+                Ok(cloud) => {
+                    let index = clouds.len();
+                    clouds.insert(
+                        message.log_time,
+                        Cloud {
+                            index,
+                            stamp_ns: cloud.header.stamp.to_nanos(),
+                            frame: cloud.header.frame_id.trim_start_matches('/').to_string(),
+                        },
+                    );
+                }
+                Err(e) => note(
+                    format!("{topic} at log time {}: skipped: {e}", message.log_time),
+                    &mut warnings,
+                ),
+            }
+        }
+        Ok(())
+    })?;
+    if clouds.is_empty() {
+        return Err(Error::Log {
+            path: input.into(),
+            message: format!("no clouds on {cloud_topic} to show"),
+        });
+    }
+    let first_frame = clouds
+        .values()
+        .min_by_key(|c| c.index)
+        .map(|c| c.frame.clone())
+        .unwrap_or_default();
+    let world = params.world_frame.clone().unwrap_or_else(|| {
+        if tf.has_frame(WORLD_FRAME) || tf.root_of(&first_frame) == first_frame {
+            WORLD_FRAME.to_string()
+        } else {
+            tf.root_of(&first_frame)
+        }
+    });
+
+    // Pass 2: each scan posed, with what `process` made of it.
+    let mut logger = SceneLogger::new(sink, params.logger.clone())?;
+    logger.frames(&world, &first_frame, &tf.static_children(&first_frame))?;
+    let points_topic = if processed {
+        names::POINTS_WORLD_TOPIC
+    } else {
+        cloud_topic.as_str()
+    };
+    let (mut unposed, mut grids) = (0, 0);
+    let mut latest = (0usize, 0u64);
+    reader.for_each(|event| {
+        let LogEvent::Message(message) = event else {
+            return Ok(());
+        };
+        let topic = message.channel.topic.as_str();
+        let at = clouds
+            .get(&message.log_time)
+            .map(|c| (c.index, c.stamp_ns))
+            .unwrap_or(latest);
+        latest = at;
+        if topic == points_topic {
+            let Some(cloud) = clouds.get(&message.log_time) else {
+                return Ok(());
+            };
+            let pose = match tf.lookup(&world, &cloud.frame, cloud.stamp_ns) {
+                Ok(pose) => pose,
+                Err(e) => {
+                    unposed += 1;
+                    note(
+                        format!(
+                            "{topic} at log time {}: skipped: no pose for frame {:?}: {e}",
+                            message.log_time, cloud.frame
+                        ),
+                        &mut warnings,
+                    );
+                    return Ok(());
+                }
+            };
+            let Some(mut points) = cloud_points(&message, &mut |m| note(m, &mut warnings)) else {
+                return Ok(());
+            };
+            if !processed {
+                process::register(&mut points, &pose);
+            }
+            logger.scan(cloud.index, cloud.stamp_ns, &pose, &points)?;
+        } else if topic.starts_with(names::GRID_PREFIX) {
+            match ros2::cdr::decode::<OccupancyGrid>(message.data, OccupancyGrid::TYPE_NAME)
+                .ok()
+                .and_then(|g| Some((GridWindow::of_message(&g)?, g)))
+            {
+                Some((window, grid)) => {
+                    grids += 1;
+                    logger.grid(at.0, at.1, topic, &window, &grid.data)?;
+                }
+                None => note(
+                    format!(
+                        "{topic} at log time {}: skipped: not a world-aligned OccupancyGrid",
+                        message.log_time
+                    ),
+                    &mut warnings,
+                ),
+            }
+        } else if topic == names::MAP_POINTS_TOPIC
+            && let Some(points) = cloud_points(&message, &mut |m| note(m, &mut warnings))
+        {
+            logger.map_points(at.0, at.1, &points)?;
+        }
+        Ok(())
+    })?;
+    let (scans, points) = (logger.scans, logger.points);
+    let output = logger.finish()?;
+    Ok(ViewSummary {
+        input: input.into(),
+        output,
+        processed,
+        scans,
+        points,
+        grids,
+        unposed,
+        seconds: started.elapsed().as_secs_f64(),
+        warnings,
+    })
+}
+
+/// A cloud message's finite points, or a warning.
+fn cloud_points(
+    message: &InputMessage<'_>,
+    warn: &mut dyn FnMut(String),
+) -> Option<Vec<crate::pointcloud::Point>> {
+    match process::decode_cloud(message, Vec::new()) {
+        Ok((_, points)) => Some(points),
+        Err(fault) => {
+            warn(format!(
+                "{} at log time {}: skipped: {fault}",
+                message.channel.topic, message.log_time
+            ));
+            None
+        }
+    }
+}

@@ -1,0 +1,217 @@
+//! Rerun recordings from `scanmap view` and `process --rerun`, read back with Rerun's own CLI
+//! (`rerun rrd verify` and `rerun rrd print`, from `rerun-sdk`): which entities hold which
+//! archetypes, and how many rows each has on the timeline.
+#![cfg(feature = "rerun")]
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use common::*;
+
+const SCANS: usize = 12;
+
+/// A generated drive, converted and processed once for the tests here.
+struct Drive {
+    dir: tempfile::TempDir,
+    converted: PathBuf,
+    processed: PathBuf,
+    /// The recording `process --rerun save:…` wrote while processing.
+    during: PathBuf,
+}
+
+fn drive() -> &'static Drive {
+    static DRIVE: OnceLock<Drive> = OnceLock::new();
+    DRIVE.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap();
+        let seq = dir.path().join("seq");
+        synth(&seq, SCANS, 16, 500);
+        let converted = dir.path().join("in.mcap");
+        run_ok(&["convert", s(&seq), "-o", s(&converted), "-q"]);
+        let processed = dir.path().join("out.mcap");
+        let during = dir.path().join("during.rrd");
+        let target = format!("save:{}", during.display());
+        let rerun = ["--rerun", target.as_str()];
+        let mut args = vec!["process", s(&converted), "-o", s(&processed), "-q"];
+        args.extend(rerun);
+        run_ok(&args);
+        Drive {
+            dir,
+            converted,
+            processed,
+            during,
+        }
+    })
+}
+
+/// Rows per "entity Archetype:component" of a recording as Rerun reads it, after checking
+/// its timelines and its blueprint (a 3D view, a 2D view and a text view in two containers).
+fn rows(rrd: &Path) -> Option<BTreeMap<String, u64>> {
+    let python = python()?;
+    let out = run_python(&python, "rrd_rows.py", &[s(rrd), s(&rerun_cli(&python))]);
+    let json: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let table = |key: &str| -> BTreeMap<String, u64> {
+        json[key]
+            .as_object()
+            .unwrap()
+            .iter()
+            .map(|(k, v)| (k.clone(), v.as_u64().unwrap()))
+            .collect()
+    };
+    let timelines: Vec<&str> = json["timelines"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t.as_str().unwrap())
+        .collect();
+    assert!(
+        timelines.contains(&"scan") && timelines.contains(&"time"),
+        "{timelines:?}"
+    );
+    let blueprint = table("blueprint");
+    let total = |suffix: &str| -> u64 {
+        blueprint
+            .iter()
+            .filter(|(k, _)| k.ends_with(suffix))
+            .map(|(_, n)| n)
+            .sum()
+    };
+    assert_eq!(total("ViewBlueprint:class_identifier"), 3, "{blueprint:#?}");
+    assert_eq!(
+        total("ContainerBlueprint:container_kind"),
+        2,
+        "{blueprint:#?}"
+    );
+    Some(table("rows"))
+}
+
+fn count(rows: &BTreeMap<String, u64>, key: &str) -> u64 {
+    rows.get(key).copied().unwrap_or(0)
+}
+
+/// What a processed drive of `SCANS` scans must show.
+fn assert_processed_scene(rows: &BTreeMap<String, u64>) {
+    let n = SCANS as u64;
+    for (key, want) in [
+        ("world/scan Points3D:positions", n),
+        ("world/scan Points3D:colors", n),
+        ("world/sensor Transform3D:translation", n),
+        ("world/sensor Transform3D:quaternion", n),
+        ("world/trajectory/recent LineStrips3D:strips", n),
+        ("world/grid/scan GridMap:data", n),
+        ("world/grid/window_5 GridMap:data", n - 4),
+        ("world/grid/window_10 GridMap:data", n - 9),
+        ("world/grid/window_15 GridMap:data", 0),
+        // The map with every tenth scan and after the last; the image of it with each.
+        ("world/grid/map GridMap:data", 2),
+        ("map Image:buffer", 2),
+        // Static: the frames, and KITTI's camera fixed below the sensor.
+        ("calibration TextDocument:text", 1),
+        ("world/sensor/camera_0 Transform3D:translation", 1),
+    ] {
+        assert_eq!(count(rows, key), want, "{key}; rows: {rows:#?}");
+    }
+    // The path: republished every ten scans, and whole at the end.
+    assert!(
+        count(rows, "world/trajectory LineStrips3D:strips") >= 2,
+        "{rows:#?}"
+    );
+    // The voxel map: its increments, each an entity of its own.
+    let increments = rows
+        .keys()
+        .filter(|k| k.starts_with("world/map_points/") && k.ends_with("Points3D:positions"))
+        .count();
+    assert!(increments >= 2, "{rows:#?}");
+}
+
+#[test]
+fn process_logs_the_scene_to_rerun_as_it_maps() {
+    let d = drive();
+    let Some(rows) = rows(&d.during) else { return };
+    assert_processed_scene(&rows);
+}
+
+#[test]
+fn view_of_a_processed_log_shows_what_process_logged() {
+    let d = drive();
+    let rrd = d.dir.path().join("view.rrd");
+    let out = run_ok(&["view", s(&d.processed), "--save", s(&rrd)]);
+    assert!(out.contains(&format!("logged {SCANS} scans")), "{out}");
+    assert!(out.contains(&format!("rerun {}", rrd.display())), "{out}");
+    let Some(view) = rows(&rrd) else { return };
+    assert_processed_scene(&view);
+    let during = rows(&d.during).unwrap();
+    // One logging path: the same rows either way.
+    assert_eq!(view, during);
+}
+
+#[test]
+fn view_of_a_converted_log_shows_scans_poses_and_the_path_but_no_grids() {
+    let d = drive();
+    let rrd = d.dir.path().join("converted.rrd");
+    let out = run_ok(&["view", s(&d.converted), "--save", s(&rrd)]);
+    assert!(out.contains("no grids in a converted log"), "{out}");
+    let Some(rows) = rows(&rrd) else { return };
+    let n = SCANS as u64;
+    assert_eq!(count(&rows, "world/scan Points3D:positions"), n);
+    assert_eq!(count(&rows, "world/sensor Transform3D:translation"), n);
+    assert!(
+        !rows.keys().any(|k| k.starts_with("world/grid")),
+        "{rows:#?}"
+    );
+}
+
+#[test]
+fn max_points_decimates_the_display_only() {
+    let d = drive();
+    let rrd = d.dir.path().join("decimated.rrd");
+    let json = run_ok(&[
+        "view",
+        s(&d.processed),
+        "--save",
+        s(&rrd),
+        "--max-points",
+        "1000",
+        "--json",
+    ]);
+    let summary: serde_json::Value = serde_json::from_str(&json).unwrap();
+    let points = summary["points"].as_u64().unwrap();
+    assert!(
+        points <= 1000 * SCANS as u64 && points > 900 * SCANS as u64,
+        "{summary}"
+    );
+    let full = run_ok(&["view", s(&d.processed), "--save", s(&rrd), "--json"]);
+    let full: serde_json::Value = serde_json::from_str(&full).unwrap();
+    assert!(full["points"].as_u64().unwrap() > 5 * points, "{full}");
+}
+
+#[test]
+fn a_bad_log_or_target_is_an_error_and_leaves_no_recording() {
+    let d = drive();
+    let rrd = d.dir.path().join("never.rrd");
+    let not_mcap = d.dir.path().join("not.mcap");
+    std::fs::write(&not_mcap, b"hello").unwrap();
+    let err = run_err(&["view", s(&not_mcap), "--save", s(&rrd)]);
+    assert!(err.contains("not an MCAP file"), "{err}");
+    let err = run_err(&[
+        "process",
+        s(&d.converted),
+        "-o",
+        s(&d.dir.path().join("x.mcap")),
+        "--rerun",
+        "upload:somewhere",
+    ]);
+    assert!(
+        err.contains("--rerun") && err.contains("save:OUT.rrd"),
+        "{err}"
+    );
+    assert!(!rrd.exists());
+    let leftovers: Vec<_> = std::fs::read_dir(d.dir.path())
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().starts_with(".never.rrd"))
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+}
