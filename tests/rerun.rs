@@ -11,7 +11,9 @@ use std::sync::OnceLock;
 
 use common::*;
 
-const SCANS: usize = 12;
+/// Enough for every window, two map publications besides the last, and a voxel increment
+/// left behind (at scan 20) besides the rest.
+const SCANS: usize = 25;
 
 /// A generated drive, converted and processed once for the tests here.
 struct Drive {
@@ -103,21 +105,22 @@ fn assert_processed_scene(rows: &BTreeMap<String, u64>) {
         ("world/grid/scan GridMap:data", n),
         ("world/grid/window_5 GridMap:data", n - 4),
         ("world/grid/window_10 GridMap:data", n - 9),
-        ("world/grid/window_15 GridMap:data", 0),
-        // The map with every tenth scan and after the last; the image of it with each.
-        ("world/grid/map GridMap:data", 2),
-        ("map Image:buffer", 2),
+        ("world/grid/window_15 GridMap:data", n - 14),
+        // The map at scans 10 and 20 and after the last; the image of it with each.
+        ("world/grid/map GridMap:data", 3),
+        ("map Image:buffer", 3),
         // Static: the frames, and KITTI's camera fixed below the sensor.
         ("calibration TextDocument:text", 1),
         ("world/sensor/camera_0 Transform3D:translation", 1),
     ] {
         assert_eq!(count(rows, key), want, "{key}; rows: {rows:#?}");
     }
-    // The path: republished every ten scans, and whole at the end.
-    assert!(
-        count(rows, "world/trajectory LineStrips3D:strips") >= 2,
-        "{rows:#?}"
-    );
+    // The path: a stretch every ten scans (from the first pose) and one at the end.
+    let stretches = rows
+        .keys()
+        .filter(|k| k.starts_with("world/trajectory/0") && k.ends_with("LineStrips3D:strips"))
+        .count();
+    assert_eq!(stretches, 4, "{rows:#?}");
     // The voxel map: its increments, each an entity of its own.
     let increments = rows
         .keys()

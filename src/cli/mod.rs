@@ -149,7 +149,8 @@ struct ProcessArgs {
     /// How grids are made.
     #[arg(long, value_enum, default_value_t = Method::Raycast)]
     method: Method,
-    /// Publish the map and trajectory every K scans (and after the last).
+    /// Publish the voxel cloud's increments every K scans, and the map and trajectory at K, 2K,
+    /// 4K, … scans and after the last (each holds everything so far).
     #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..))]
     map_every: u64,
     /// Also log to Rerun as it maps: save:OUT.rrd, spawn, connect or connect:URL.

@@ -319,6 +319,13 @@ pub(crate) fn choose_cloud_topic(
     }
 }
 
+/// Whether the map and trajectory are published after `scans` scans: at `every`, 2·`every`,
+/// 4·`every`, … Each holds everything so far, so a fixed cadence would make the output grow with
+/// the square of the log's length; doubling keeps their total under twice the last one.
+fn is_map_scan(scans: usize, every: usize) -> bool {
+    scans.is_multiple_of(every) && (scans / every).is_power_of_two()
+}
+
 /// Whether schema name `name` is ROS 2 type `type_name` (`pkg/msg/Type`, or `pkg/Type`).
 fn is_type(name: &str, type_name: &str) -> bool {
     name == type_name || name == type_name.replacen("/msg/", "/", 1)
@@ -767,7 +774,11 @@ impl Run<'_> {
         let registered = registered?;
         self.write_scan(&scan.at, &registered, grids)?;
         self.buffers.recycle(points, registered);
-        if self.scans.is_multiple_of(self.params.map_every.max(1)) {
+        let every = self.params.map_every.max(1);
+        if self.scans.is_multiple_of(every) {
+            self.publish_voxels_behind(&scan.at, &scan.world)?;
+        }
+        if is_map_scan(self.scans, every) {
             self.publish_map(&scan.at, &scan.world)?;
         }
         self.last_scan = Some(scan.at);
@@ -836,11 +847,9 @@ impl Run<'_> {
         Ok(())
     }
 
-    /// Publishes the map and the trajectory so far, and the voxels left behind (more than half
-    /// the extent away and not seen since the last publication; then forgotten), at the time of
-    /// scan `at`.
-    fn publish_map(&mut self, at: &ScanTime, world: &str) -> Result<()> {
-        self.map_published_at = self.scans;
+    /// Publishes the voxels left behind (more than half the extent away and not seen in the
+    /// last `--map-every` scans; then forgotten), at the time of scan `at`.
+    fn publish_voxels_behind(&mut self, at: &ScanTime, world: &str) -> Result<()> {
         if let Some(sensor) = self.trajectory.last().map(|p| p.pose.position) {
             let radius = 0.5 * self.params.mapper.extent;
             let stale = self.params.map_every as u32;
@@ -849,6 +858,12 @@ impl Run<'_> {
                 self.publish_map_points(at, world, &far)?;
             }
         }
+        Ok(())
+    }
+
+    /// Publishes the map and the trajectory so far at the time of scan `at`.
+    fn publish_map(&mut self, at: &ScanTime, world: &str) -> Result<()> {
+        self.map_published_at = self.scans;
         if let Some((window, cells)) = self.mapper.map() {
             self.write_grid(
                 self.channels.grid_map,
@@ -951,6 +966,13 @@ pub(crate) fn decode_cloud(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_map_cadence_doubles() {
+        let at: Vec<usize> = (1..=200).filter(|&n| is_map_scan(n, 10)).collect();
+        assert_eq!(at, [10, 20, 40, 80, 160]);
+        assert!(is_map_scan(1, 1) && is_map_scan(4, 1) && !is_map_scan(3, 1));
+    }
 
     #[test]
     fn picture_names_follow_topics() {

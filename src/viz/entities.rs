@@ -11,9 +11,10 @@ pub const WORLD: &str = "world";
 pub const SENSOR: &str = "world/sensor";
 /// The current scan in the world.
 pub const SCAN_POINTS: &str = "world/scan";
-/// The path so far, republished every few scans.
+/// The path so far: one child entity per stretch of [`TRAJECTORY_EVERY`] scans, so that all
+/// stay shown and a recording grows linearly with the log.
 pub const TRAJECTORY: &str = "world/trajectory";
-/// The path since its last republication, to the current pose.
+/// The path since the last stretch, to the current pose.
 pub const TRAJECTORY_RECENT: &str = "world/trajectory/recent";
 /// Grids placed in the world, one entity per grid topic (`grid/scan`, `grid/window_5`, …).
 pub const GRIDS: &str = "world/grid";
@@ -28,6 +29,11 @@ pub const CALIBRATION: &str = "calibration";
 pub fn grid_entity(topic: &str) -> String {
     let name = topic.rsplit('/').next().unwrap_or(topic);
     format!("{GRIDS}/{name}")
+}
+
+/// The entity of the `k`-th stretch of the path.
+pub fn trajectory_entity(k: usize) -> String {
+    format!("{TRAJECTORY}/{k:05}")
 }
 
 /// The entity of the `k`-th voxel map increment.
@@ -56,5 +62,5 @@ pub const GRID_OPACITY: f32 = 0.7;
 pub const WINDOW_OPACITY: f32 = 0.4;
 /// Playback rate of the `scan` timeline, scans a second (a 10 Hz LiDAR in real time).
 pub const SCAN_FPS: f64 = 10.0;
-/// Republish the whole path every this many scans.
+/// Scans in a stretch of the path.
 pub const TRAJECTORY_EVERY: usize = 10;

@@ -60,6 +60,7 @@ pub struct SceneLogger {
     params: LoggerParams,
     path: Vec<[f32; 3]>,
     path_published: usize,
+    stretches: usize,
     increments: usize,
     ground: Option<f32>,
     framed: bool,
@@ -143,6 +144,7 @@ impl SceneLogger {
             params,
             path: Vec::new(),
             path_published: 0,
+            stretches: 0,
             increments: 0,
             ground: None,
             framed: false,
@@ -241,11 +243,16 @@ impl SceneLogger {
         )
     }
 
+    /// Logs the path since the last stretch as a stretch of its own, which stays shown.
     fn publish_path(&mut self) -> Result<()> {
+        let from = self.path_published.saturating_sub(1);
+        let stretch = self.path[from..].to_vec();
+        let entity = trajectory_entity(self.stretches);
+        self.stretches += 1;
         self.path_published = self.path.len();
         self.log(
-            TRAJECTORY,
-            &rerun::LineStrips3D::new([self.path.clone()])
+            &entity,
+            &rerun::LineStrips3D::new([stretch])
                 .with_colors([rerun::Color::from_rgb(
                     TRAJECTORY_COLOR[0],
                     TRAJECTORY_COLOR[1],
