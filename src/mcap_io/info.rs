@@ -59,6 +59,9 @@ pub struct LogInfo {
     pub channels: Vec<ChannelInfo>,
     /// By compression name (`zstd`, `lz4`, `none`).
     pub compression: BTreeMap<String, ChunkInfo>,
+    /// For a log without a usable summary, read by scanning its records: what the scan found
+    /// (where it is cut, what was damaged). Empty for a sound log.
+    pub recovered: Vec<String>,
 }
 
 /// Summarises the MCAP log in `bytes` (`path` names it in errors).
@@ -74,12 +77,10 @@ pub fn log_info(bytes: &[u8], path: &Path) -> Result<LogInfo> {
             });
         }
     };
-    let summary = mcap::Summary::read(bytes)
-        .map_err(fail)?
-        .ok_or_else(|| Error::Log {
-            path: path.into(),
-            message: "no summary section (the recording may have been cut short)".into(),
-        })?;
+    let summary = match mcap::Summary::read(bytes) {
+        Ok(Some(summary)) => summary,
+        Ok(None) | Err(_) => return scanned_info(bytes.len() as u64, path, profile, library),
+    };
     let stats = summary.stats.clone().unwrap_or_default();
     let duration_s = stats
         .message_end_time
@@ -142,6 +143,69 @@ pub fn log_info(bytes: &[u8], path: &Path) -> Result<LogInfo> {
         duration_s,
         channels,
         compression,
+        recovered: Vec::new(),
+    })
+}
+
+/// What a log without a usable summary holds, by scanning its records.
+fn scanned_info(file_bytes: u64, path: &Path, profile: String, library: String) -> Result<LogInfo> {
+    let reader = super::LogReader::open_or_recover(path, false)?;
+    let mut counts: BTreeMap<u16, u64> = BTreeMap::new();
+    let (mut start, mut end, mut messages) = (u64::MAX, 0u64, 0u64);
+    reader.for_each(|event| {
+        if let super::LogEvent::Message(m) = event {
+            *counts.entry(m.channel.id).or_default() += 1;
+            start = start.min(m.log_time);
+            end = end.max(m.log_time);
+            messages += 1;
+        }
+        Ok(())
+    })?;
+    let start = if messages == 0 { 0 } else { start };
+    let duration_s = end.saturating_sub(start) as f64 / 1e9;
+    let mut channels: Vec<ChannelInfo> = reader
+        .summary()
+        .channels
+        .values()
+        .map(|c| {
+            let n = counts.get(&c.id).copied().unwrap_or(0);
+            ChannelInfo {
+                id: c.id,
+                topic: c.topic.clone(),
+                schema: c
+                    .schema
+                    .as_ref()
+                    .map(|s| s.name.clone())
+                    .unwrap_or_default(),
+                schema_encoding: c
+                    .schema
+                    .as_ref()
+                    .map(|s| s.encoding.clone())
+                    .unwrap_or_default(),
+                message_encoding: c.message_encoding.clone(),
+                messages: n,
+                rate_hz: rate(n, duration_s),
+            }
+        })
+        .collect();
+    channels.sort_by(|a, b| a.topic.cmp(&b.topic).then(a.id.cmp(&b.id)));
+    let report = reader.recovered().cloned().unwrap_or_default();
+    let mut recovered = report.warnings;
+    recovered.push(format!(
+        "{messages} messages in {} chunks read ({} damaged)",
+        report.chunks, report.damaged_chunks
+    ));
+    Ok(LogInfo {
+        file_bytes,
+        profile,
+        library,
+        messages,
+        start_ns: start,
+        end_ns: end,
+        duration_s,
+        channels,
+        compression: BTreeMap::new(),
+        recovered,
     })
 }
 
@@ -186,6 +250,13 @@ impl fmt::Display for LogInfo {
                 c.schema_encoding,
                 c.message_encoding
             )?;
+        }
+        if !self.recovered.is_empty() {
+            writeln!(f, "recovered (no usable summary; records scanned):")?;
+            for note in &self.recovered {
+                writeln!(f, "  {note}")?;
+            }
+            return Ok(());
         }
         writeln!(f, "chunks:")?;
         for (name, c) in &self.compression {

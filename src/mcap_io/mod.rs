@@ -3,8 +3,10 @@
 
 mod info;
 mod reader;
+mod recover;
 mod writer;
 
 pub use info::{ChannelInfo, ChunkInfo, LogInfo, log_info};
 pub use reader::{InputMessage, LogEvent, LogReader, RawChunk};
+pub use recover::ScanReport;
 pub use writer::{Compression, LogWriter, WriterParams};

@@ -60,6 +60,11 @@ pub struct LogReader {
     path: PathBuf,
     size: u64,
     summary: mcap::Summary,
+    /// Set when the summary was missing or unreadable and the log is read by scanning.
+    recovered: Option<super::ScanReport>,
+    strict: bool,
+    /// Chunks dropped as damaged: the log is then read only through what is left.
+    dropped: usize,
 }
 
 impl LogReader {
@@ -104,7 +109,105 @@ impl LogReader {
             path: path.into(),
             size,
             summary,
+            recovered: None,
+            strict: false,
+            dropped: 0,
         })
+    }
+
+    /// Opens the log at `path`: by its summary if it has a sound one, else — a recording cut
+    /// short, a damaged end — by scanning its records ([`recovered`](Self::recovered) says
+    /// what the scan found). With `strict`, a damaged chunk met while scanning is an error.
+    pub fn open_or_recover(path: &Path, strict: bool) -> Result<LogReader> {
+        match Self::open(path) {
+            Ok(reader) => Ok(reader),
+            Err(Error::Io { path, source }) => Err(Error::Io { path, source }),
+            Err(Error::Log { message, .. }) if message.starts_with("not an MCAP") => {
+                Err(Error::Log {
+                    path: path.into(),
+                    message,
+                })
+            }
+            Err(why) => {
+                let file = File::open(path).map_err(|e| Error::io(path, e))?;
+                let size = file.metadata().map_err(|e| Error::io(path, e))?.len();
+                let mut tail = [0u8; 8];
+                let whole = size >= 16
+                    && file.read_exact_at(&mut tail, size - 8).is_ok()
+                    && tail == mcap::MAGIC;
+                let why = if whole {
+                    format!("its summary is unreadable ({why})")
+                } else {
+                    "it does not end with MCAP's closing magic: the recording stopped before it \
+                     was finished"
+                        .to_string()
+                };
+                let (summary, mut report) = super::recover::summary_of(&file, path, size)?;
+                report
+                    .warnings
+                    .insert(0, format!("{why}; reading its records one by one"));
+                Ok(LogReader {
+                    file,
+                    path: path.into(),
+                    size,
+                    summary,
+                    recovered: Some(report),
+                    strict,
+                    dropped: 0,
+                })
+            }
+        }
+    }
+
+    /// Checks every chunk the summary lists — it must decompress to its stated size and match
+    /// its CRC — on all cores, and drops the damaged ones from the summary, so that
+    /// [`for_each`](Self::for_each) skips them. Returns a warning for each, naming its offset
+    /// and the messages lost; with `strict` a damaged chunk is an error.
+    pub fn drop_damaged_chunks(&mut self, strict: bool) -> Result<Vec<String>> {
+        use rayon::prelude::*;
+        let verdicts: Vec<Option<String>> = self
+            .summary
+            .chunk_indexes
+            .par_iter()
+            .map(|index| {
+                let mut buffer = Vec::new();
+                let chunk = match self.read_chunk(index, &mut buffer) {
+                    Ok(chunk) => chunk,
+                    Err(e) => return Some(e.to_string()),
+                };
+                let body = chunk.record.get(9..).unwrap_or_default();
+                let fault = super::recover::chunk_records(body).err()?;
+                let lost = message_count(chunk.message_indexes);
+                Some(format!(
+                    "chunk at byte offset {} ({lost} messages, log time {:.6} .. {:.6} s): \
+                     {fault}; its messages are skipped",
+                    index.chunk_start_offset,
+                    index.message_start_time as f64 / 1e9,
+                    index.message_end_time as f64 / 1e9,
+                ))
+            })
+            .collect();
+        let mut warnings = Vec::new();
+        let mut keep = verdicts.iter().map(Option::is_none);
+        self.summary
+            .chunk_indexes
+            .retain(|_| keep.next().unwrap_or(true));
+        self.dropped += verdicts.iter().filter(|v| v.is_some()).count();
+        for fault in verdicts.into_iter().flatten() {
+            if strict {
+                return Err(Error::Log {
+                    path: self.path.clone(),
+                    message: format!("{fault} (--strict)"),
+                });
+            }
+            warnings.push(fault);
+        }
+        Ok(warnings)
+    }
+
+    /// What the scan of a log without a usable summary found, if it was scanned.
+    pub fn recovered(&self) -> Option<&super::ScanReport> {
+        self.recovered.as_ref()
     }
 
     /// The log's summary: channels, schemas, statistics, chunk indexes.
@@ -121,7 +224,13 @@ impl LogReader {
     /// Calls `visit` with every message in log-time order, and with each chunk as it is first
     /// read (before its messages).
     pub fn for_each(&self, mut visit: impl FnMut(LogEvent<'_>) -> Result<()>) -> Result<()> {
+        if self.recovered.is_some() {
+            return self.for_each_scanned(|m| visit(LogEvent::Message(m)));
+        }
         if self.summary.chunk_indexes.is_empty() {
+            if self.dropped > 0 {
+                return Ok(()); // Every chunk was damaged.
+            }
             return self.for_each_in_file_order(|m| visit(LogEvent::Message(m)));
         }
         let fail = |e| Error::mcap(&self.path, e);
@@ -215,6 +324,43 @@ impl LogReader {
         })
     }
 
+    /// A log without a usable summary: its records in file order, as the scan finds them.
+    fn for_each_scanned(
+        &self,
+        mut visit: impl FnMut(InputMessage<'_>) -> Result<()>,
+    ) -> Result<()> {
+        super::recover::scan(
+            &self.file,
+            &self.path,
+            self.size,
+            self.strict,
+            &mut |found| {
+                let super::recover::Found::Message {
+                    channel_id,
+                    sequence,
+                    log_time,
+                    publish_time,
+                    data,
+                } = found
+                else {
+                    return Ok(());
+                };
+                // A channel whose record was lost: counted by the first scan, skipped.
+                let Some(channel) = self.summary.channels.get(&channel_id) else {
+                    return Ok(());
+                };
+                visit(InputMessage {
+                    channel,
+                    sequence,
+                    log_time,
+                    publish_time,
+                    data,
+                })
+            },
+        )
+        .map(|_| ())
+    }
+
     /// A log without chunk indexes: read whole, in file order.
     fn for_each_in_file_order(
         &self,
@@ -241,6 +387,24 @@ impl LogReader {
         }
         Ok(())
     }
+}
+
+/// The messages the message index records in `bytes` list.
+fn message_count(mut bytes: &[u8]) -> usize {
+    let mut n = 0;
+    while bytes.len() >= 9 {
+        let len = u64::from_le_bytes(bytes[1..9].try_into().expect("8 bytes")) as usize;
+        let Some(body) = bytes.get(9..9 + len) else {
+            break;
+        };
+        if bytes[0] == mcap::records::op::MESSAGE_INDEX && body.len() >= 6 {
+            // channel id (2), then the entries' byte length (4), 16 bytes an entry.
+            let entries = u32::from_le_bytes(body[2..6].try_into().expect("4 bytes")) as usize;
+            n += entries / 16;
+        }
+        bytes = &bytes[9 + len..];
+    }
+    n
 }
 
 fn owned_channel(channel: &mcap::Channel<'_>) -> mcap::Channel<'static> {

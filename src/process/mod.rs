@@ -377,7 +377,8 @@ pub fn process_observed<'a>(
     observer: Option<&'a mut dyn Observer>,
 ) -> Result<ProcessSummary> {
     let started = Instant::now();
-    let reader = LogReader::open(input)?;
+    let mut reader = LogReader::open_or_recover(input, params.strict)?;
+    let damaged = reader.drop_damaged_chunks(params.strict)?;
     let cloud_topic = choose_cloud_topic(reader.summary(), params.cloud_topic.as_deref(), input)?;
     let total = reader
         .summary()
@@ -400,7 +401,16 @@ pub fn process_observed<'a>(
         .map(PictureDir::create)
         .transpose()?;
     let mut log = LogWriter::create(output, &params.writer)?;
-    let mut warnings = Vec::new();
+    let mut warnings: Vec<String> = reader
+        .recovered()
+        .map(|r| {
+            r.warnings
+                .iter()
+                .map(|w| format!("{}: {w}", input.display()))
+                .collect()
+        })
+        .unwrap_or_default();
+    warnings.extend(damaged.iter().map(|w| format!("{}: {w}", input.display())));
     // Chunks are copied as they are, undecompressed, unless some input topics are dropped or
     // the log has no chunk indexes.
     let passthrough = reader.has_chunk_indexes() && !has_earlier_output(reader.summary());

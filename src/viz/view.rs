@@ -68,7 +68,7 @@ pub fn view(
     warn: &mut dyn FnMut(&str),
 ) -> Result<ViewSummary> {
     let started = Instant::now();
-    let reader = LogReader::open(input)?;
+    let reader = LogReader::open_or_recover(input, false)?;
     let cloud_topic =
         process::choose_cloud_topic(reader.summary(), params.cloud_topic.as_deref(), input)?;
     let processed = reader
@@ -81,6 +81,9 @@ pub fn view(
         warn(&message);
         warnings.push(message);
     };
+    for w in reader.recovered().map_or(&[][..], |r| &r.warnings[..]) {
+        note(format!("{}: {w}", input.display()), &mut warnings);
+    }
 
     // Pass 1: the whole TF history, and each cloud's stamp and frame by log time.
     let mut tf = TfBuffer::new(TfParams {

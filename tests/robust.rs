@@ -1,0 +1,163 @@
+//! Logs as crashes and bad disks leave them: cut short (no summary, a chunk cut in the middle),
+//! with a damaged chunk, and a `process` killed mid-run. Everything complete before the damage
+//! is recovered, the damage is named by byte offset, and no half-written output appears.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use common::*;
+
+/// A 12-scan log with a chunk per scan (1 MiB chunks), converted once.
+fn log() -> &'static (tempfile::TempDir, PathBuf) {
+    static LOG: OnceLock<(tempfile::TempDir, PathBuf)> = OnceLock::new();
+    LOG.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap();
+        let seq = dir.path().join("seq");
+        synth(&seq, 12, 32, 2000);
+        let log = dir.path().join("log.mcap");
+        run_ok(&[
+            "convert",
+            s(&seq),
+            "-o",
+            s(&log),
+            "-q",
+            "--chunk-size",
+            "1048576",
+        ]);
+        (dir, log)
+    })
+}
+
+/// The byte offsets of a log's chunk records, in file order.
+fn chunk_offsets(log: &Path) -> Vec<u64> {
+    let bytes = std::fs::read(log).unwrap();
+    let mut offsets = Vec::new();
+    let mut pos = 8usize;
+    while pos + 9 <= bytes.len() {
+        let len = u64::from_le_bytes(bytes[pos + 1..pos + 9].try_into().unwrap()) as usize;
+        match bytes[pos] {
+            0x06 => offsets.push(pos as u64),
+            0x0F => break, // data end
+            _ => {}
+        }
+        pos += 9 + len;
+    }
+    offsets
+}
+
+fn clouds_in(log: &Path) -> usize {
+    messages(log)
+        .iter()
+        .filter(|m| m.0 == "/scanmap/points_world")
+        .count()
+}
+
+#[test]
+fn a_log_cut_short_gives_up_every_complete_message_and_says_where_it_ends() {
+    let (dir, log) = log();
+    let bytes = std::fs::read(log).unwrap();
+    let chunks = chunk_offsets(log);
+    assert!(chunks.len() >= 10, "{chunks:?}");
+    // Cut between chunks, in the middle of a chunk, and inside a record header.
+    for (cut, at_least) in [
+        (chunks[6] as usize, 5),
+        (chunks[6] as usize + 300_000, 5),
+        (chunks[9] as usize + 4, 8),
+    ] {
+        let cut_log = dir.path().join(format!("cut-{cut}.mcap"));
+        std::fs::write(&cut_log, &bytes[..cut]).unwrap();
+        let out = dir.path().join(format!("cut-{cut}-map.mcap"));
+        let result = run(&["process", s(&cut_log), "-o", s(&out)]);
+        let stderr = String::from_utf8_lossy(&result.stderr);
+        assert!(result.status.success(), "{stderr}");
+        assert!(stderr.contains("closing magic"), "{stderr}");
+        assert!(stderr.contains("cut at byte offset"), "{stderr}");
+        let clouds = clouds_in(&out);
+        assert!(
+            (at_least..12).contains(&clouds),
+            "cut at {cut}: {clouds} clouds\n{stderr}"
+        );
+        // `info` says what the scan found.
+        let info = run_ok(&["info", s(&cut_log)]);
+        assert!(
+            info.contains("recovered") && info.contains("cut at byte offset"),
+            "{info}"
+        );
+    }
+}
+
+#[test]
+fn a_damaged_chunk_is_skipped_by_offset_and_fatal_with_strict() {
+    let (dir, log) = log();
+    let mut bytes = std::fs::read(log).unwrap();
+    let chunks = chunk_offsets(log);
+    let damaged_at = chunks[4];
+    bytes[damaged_at as usize + 5000] ^= 0x5a;
+    let bad = dir.path().join("damaged.mcap");
+    std::fs::write(&bad, &bytes).unwrap();
+
+    let out = dir.path().join("damaged-map.mcap");
+    let result = run(&["process", s(&bad), "-o", s(&out)]);
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert!(result.status.success(), "{stderr}");
+    assert!(
+        stderr.contains(&format!("chunk at byte offset {damaged_at}")),
+        "{stderr}"
+    );
+    assert!(stderr.contains("skipped"), "{stderr}");
+    assert_eq!(
+        clouds_in(&out),
+        11,
+        "one scan's chunk lost, the rest mapped"
+    );
+    // The copied chunks are the sound ones: the output reads cleanly.
+    assert_eq!(
+        messages(&out)
+            .iter()
+            .filter(|m| m.0 == "/kitti/velodyne_points")
+            .count(),
+        11
+    );
+
+    let strict = dir.path().join("strict-map.mcap");
+    let err = run_err(&["process", s(&bad), "-o", s(&strict), "--strict"]);
+    assert!(
+        err.contains(&format!("chunk at byte offset {damaged_at}")),
+        "{err}"
+    );
+    assert!(!strict.exists());
+}
+
+#[test]
+fn a_killed_process_leaves_nothing_under_the_output_name_and_a_rerun_succeeds() {
+    let (dir, log) = log();
+    let out = dir.path().join("killed.mcap");
+    let mut child = scanmap()
+        .args(["process", s(log), "-o", s(&out), "-q"])
+        .spawn()
+        .unwrap();
+    // Kill it once it has started writing (its temporary file exists).
+    let started = std::time::Instant::now();
+    let temp_exists = || {
+        std::fs::read_dir(dir.path()).unwrap().any(|e| {
+            e.unwrap()
+                .file_name()
+                .to_string_lossy()
+                .starts_with(".killed.mcap.")
+        })
+    };
+    while !temp_exists() && started.elapsed().as_secs() < 20 {
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+    // SAFETY: kill(2) on our own child's pid.
+    unsafe {
+        libc::kill(child.id() as i32, libc::SIGKILL);
+    }
+    let status = child.wait().unwrap();
+    assert!(!status.success());
+    assert!(!out.exists(), "a killed run left {}", out.display());
+    run_ok(&["process", s(log), "-o", s(&out), "-q"]);
+    assert_eq!(clouds_in(&out), 12);
+}
