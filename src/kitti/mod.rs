@@ -4,7 +4,7 @@
 //! Scans are matched to poses and times by the frame number in their file name, so an excerpt
 //! of a sequence works beside the complete poses and times files.
 
-mod parse;
+pub mod parse;
 
 use std::path::{Path, PathBuf};
 

@@ -2,6 +2,7 @@
 //! time (the `mcap` crate's indexed reader over positioned reads). A log without chunk indexes
 //! is read whole, in file order.
 
+use std::collections::HashMap;
 use std::fs::File;
 use std::io::{Read, Seek};
 use std::os::unix::fs::FileExt;
@@ -30,12 +31,15 @@ pub struct InputMessage<'a> {
 }
 
 /// What [`LogReader::for_each`] sees.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub enum LogEvent<'a> {
     /// A chunk, as it is first read.
     Chunk(RawChunk<'a>),
     /// A message.
     Message(InputMessage<'a>),
+    /// A chunk that failed to decompress or to match its CRC: what, where, and the messages
+    /// lost. Its messages are skipped.
+    Damaged(String),
 }
 
 /// A chunk of the input as stored: for copying without decompressing.
@@ -63,8 +67,6 @@ pub struct LogReader {
     /// Set when the summary was missing or unreadable and the log is read by scanning.
     recovered: Option<super::ScanReport>,
     strict: bool,
-    /// Chunks dropped as damaged: the log is then read only through what is left.
-    dropped: usize,
 }
 
 impl LogReader {
@@ -111,7 +113,6 @@ impl LogReader {
             summary,
             recovered: None,
             strict: false,
-            dropped: 0,
         })
     }
 
@@ -153,56 +154,9 @@ impl LogReader {
                     summary,
                     recovered: Some(report),
                     strict,
-                    dropped: 0,
                 })
             }
         }
-    }
-
-    /// Checks every chunk the summary lists — it must decompress to its stated size and match
-    /// its CRC — on all cores, and drops the damaged ones from the summary, so that
-    /// [`for_each`](Self::for_each) skips them. Returns a warning for each, naming its offset
-    /// and the messages lost; with `strict` a damaged chunk is an error.
-    pub fn drop_damaged_chunks(&mut self, strict: bool) -> Result<Vec<String>> {
-        use rayon::prelude::*;
-        let verdicts: Vec<Option<String>> = self
-            .summary
-            .chunk_indexes
-            .par_iter()
-            .map(|index| {
-                let mut buffer = Vec::new();
-                let chunk = match self.read_chunk(index, &mut buffer) {
-                    Ok(chunk) => chunk,
-                    Err(e) => return Some(e.to_string()),
-                };
-                let body = chunk.record.get(9..).unwrap_or_default();
-                let fault = super::recover::chunk_records(body).err()?;
-                let lost = message_count(chunk.message_indexes);
-                Some(format!(
-                    "chunk at byte offset {} ({lost} messages, log time {:.6} .. {:.6} s): \
-                     {fault}; its messages are skipped",
-                    index.chunk_start_offset,
-                    index.message_start_time as f64 / 1e9,
-                    index.message_end_time as f64 / 1e9,
-                ))
-            })
-            .collect();
-        let mut warnings = Vec::new();
-        let mut keep = verdicts.iter().map(Option::is_none);
-        self.summary
-            .chunk_indexes
-            .retain(|_| keep.next().unwrap_or(true));
-        self.dropped += verdicts.iter().filter(|v| v.is_some()).count();
-        for fault in verdicts.into_iter().flatten() {
-            if strict {
-                return Err(Error::Log {
-                    path: self.path.clone(),
-                    message: format!("{fault} (--strict)"),
-                });
-            }
-            warnings.push(fault);
-        }
-        Ok(warnings)
     }
 
     /// What the scan of a log without a usable summary found, if it was scanned.
@@ -228,37 +182,70 @@ impl LogReader {
             return self.for_each_scanned(|m| visit(LogEvent::Message(m)));
         }
         if self.summary.chunk_indexes.is_empty() {
-            if self.dropped > 0 {
-                return Ok(()); // Every chunk was damaged.
-            }
             return self.for_each_in_file_order(|m| visit(LogEvent::Message(m)));
         }
         let fail = |e| Error::mcap(&self.path, e);
         let options = IndexedReaderOptions::new().with_record_length_limit(MAX_RECORD_BYTES);
-        let mut reader = IndexedReader::new_with_options(&self.summary, options).map_err(fail)?;
+        // The indexed reader is handed each chunk's records decompressed here, where their CRC
+        // is checked, as if they were stored uncompressed; a damaged chunk is handed over as
+        // one record of an unknown (skipped) kind instead, and reported.
+        let mut plain = self.summary.clone();
+        for c in &mut plain.chunk_indexes {
+            c.compression = String::new();
+            c.compressed_size = c.uncompressed_size;
+        }
+        let by_offset: HashMap<u64, usize> = plain
+            .chunk_indexes
+            .iter()
+            .enumerate()
+            .filter_map(|(k, c)| Some((c.compressed_data_offset().ok()?, k)))
+            .collect();
+        let mut reader = IndexedReader::new_with_options(&plain, options).map_err(fail)?;
         let mut buffer = Vec::new();
         while let Some(event) = reader.next_event() {
             match event.map_err(fail)? {
                 IndexedReadEvent::ReadChunkRequest { offset, length } => {
-                    let index = self
-                        .summary
-                        .chunk_indexes
-                        .iter()
-                        .find(|c| c.compressed_data_offset().ok() == Some(offset));
-                    let data = match index {
-                        Some(index) => {
-                            let chunk = self.read_chunk(index, &mut buffer)?;
+                    let Some(index) = by_offset
+                        .get(&offset)
+                        .map(|&k| &self.summary.chunk_indexes[k])
+                    else {
+                        return Err(Error::Log {
+                            path: self.path.clone(),
+                            message: format!("no chunk in the summary at byte offset {offset}"),
+                        });
+                    };
+                    let chunk = self.read_chunk(index, &mut buffer)?;
+                    let records = match super::recover::chunk_records(
+                        chunk.record.get(9..).unwrap_or_default(),
+                    ) {
+                        Ok(records) => {
                             visit(LogEvent::Chunk(chunk))?;
-                            let start = (offset - index.chunk_start_offset) as usize;
-                            &buffer[start..start + length]
+                            records
                         }
-                        None => {
-                            self.read_at(offset, length as u64, "chunk", &mut buffer)?;
-                            &buffer[..]
+                        Err(fault) => {
+                            let lost = message_count(chunk.message_indexes);
+                            visit(LogEvent::Damaged(format!(
+                                "chunk at byte offset {} ({lost} messages, log time {:.6} .. \
+                                 {:.6} s): {fault}; its messages are skipped",
+                                index.chunk_start_offset,
+                                index.message_start_time as f64 / 1e9,
+                                index.message_end_time as f64 / 1e9,
+                            )))?;
+                            skipped_records(length)
                         }
                     };
+                    if records.len() != length {
+                        return Err(Error::Log {
+                            path: self.path.clone(),
+                            message: format!(
+                                "chunk at byte offset {}: {} bytes of records, not {length}",
+                                index.chunk_start_offset,
+                                records.len()
+                            ),
+                        });
+                    }
                     reader
-                        .insert_chunk_record_data(offset, data)
+                        .insert_chunk_record_data(offset, &records)
                         .map_err(fail)?;
                 }
                 IndexedReadEvent::Message { header, data } => {
@@ -387,6 +374,17 @@ impl LogReader {
         }
         Ok(())
     }
+}
+
+/// `len` bytes of chunk records holding no message: one record of a private opcode, which
+/// readers skip (or zeros, too short for a record).
+fn skipped_records(len: usize) -> Vec<u8> {
+    let mut out = vec![0u8; len];
+    if len >= 9 {
+        out[0] = 0xff;
+        out[1..9].copy_from_slice(&((len - 9) as u64).to_le_bytes());
+    }
+    out
 }
 
 /// The messages the message index records in `bytes` list.

@@ -377,8 +377,7 @@ pub fn process_observed<'a>(
     observer: Option<&'a mut dyn Observer>,
 ) -> Result<ProcessSummary> {
     let started = Instant::now();
-    let mut reader = LogReader::open_or_recover(input, params.strict)?;
-    let damaged = reader.drop_damaged_chunks(params.strict)?;
+    let reader = LogReader::open_or_recover(input, params.strict)?;
     let cloud_topic = choose_cloud_topic(reader.summary(), params.cloud_topic.as_deref(), input)?;
     let total = reader
         .summary()
@@ -410,7 +409,6 @@ pub fn process_observed<'a>(
                 .collect()
         })
         .unwrap_or_default();
-    warnings.extend(damaged.iter().map(|w| format!("{}: {w}", input.display())));
     // Chunks are copied as they are, undecompressed, unless some input topics are dropped or
     // the log has no chunk indexes.
     let passthrough = reader.has_chunk_indexes() && !has_earlier_output(reader.summary());
@@ -460,6 +458,9 @@ pub fn process_observed<'a>(
                 return run.log.write_raw_chunk(index, record, indexes);
             }
             LogEvent::Chunk(_) => return Ok(()),
+            LogEvent::Damaged(fault) => {
+                return run.fault(format!("{}: {fault}", run.input.display()), events);
+            }
             LogEvent::Message(message) => message,
         };
         if let Some(&out) = id_map.get(&message.channel.id) {

@@ -92,8 +92,13 @@ pub fn view(
     });
     let mut clouds: HashMap<u64, Cloud> = HashMap::new();
     reader.for_each(|event| {
-        let LogEvent::Message(message) = event else {
-            return Ok(());
+        let message = match event {
+            LogEvent::Message(message) => message,
+            LogEvent::Damaged(fault) => {
+                note(format!("{}: {fault}", input.display()), &mut warnings);
+                return Ok(());
+            }
+            LogEvent::Chunk(_) => return Ok(()),
         };
         let topic = message.channel.topic.as_str();
         if topic == names::TF_TOPIC || topic == names::TF_STATIC_TOPIC {
