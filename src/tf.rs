@@ -6,6 +6,10 @@ use std::collections::{HashMap, VecDeque};
 use crate::math::Isometry;
 use crate::ros2::TFMessage;
 
+/// How far a rotation quaternion's norm may be from 1 and still be taken (normalised) as a
+/// rotation: ROS quaternions are only nearly unit, but one of norm 0 or 2 is a fault.
+pub const QUATERNION_SLACK: f64 = 0.1;
+
 /// How lookups treat time.
 #[derive(Debug, Clone)]
 pub struct TfParams {
@@ -96,12 +100,33 @@ impl TfBuffer {
         }
     }
 
-    /// Adds the transforms of a `/tf` (`is_static` false) or `/tf_static` message.
-    pub fn insert(&mut self, message: &TFMessage, is_static: bool) {
+    /// Adds the transforms of a `/tf` (`is_static` false) or `/tf_static` message. A
+    /// rotation quaternion is normalised if its norm is within [`QUATERNION_SLACK`] of 1;
+    /// one further off (or a non-finite number) is not a rotation, and that transform is left
+    /// out — returned, one line each, for a warning.
+    pub fn insert(&mut self, message: &TFMessage, is_static: bool) -> Vec<String> {
+        let mut rejected = Vec::new();
         for t in &message.transforms {
             let parent = t.header.frame_id.trim_start_matches('/').to_string();
             let child = t.child_frame_id.trim_start_matches('/').to_string();
             let stamp = t.header.stamp.to_nanos();
+            let (q, v) = (t.transform.rotation, t.transform.translation);
+            let norm = (q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w).sqrt();
+            let finite = [v.x, v.y, v.z].iter().all(|c| c.is_finite());
+            // A NaN norm is no rotation either.
+            let unit = norm.is_finite() && (norm - 1.0).abs() <= QUATERNION_SLACK;
+            if !finite || !unit {
+                rejected.push(format!(
+                    "transform {parent} -> {child} at {:.6} s left out: rotation ({}, {}, {}, {}) \
+                     has norm {norm}, not 1, or the translation is not finite",
+                    stamp as f64 / 1e9,
+                    q.x,
+                    q.y,
+                    q.z,
+                    q.w
+                ));
+                continue;
+            }
             let iso = t.transform.to_isometry();
             let edge = self.edges.entry(child).or_insert_with(|| Edge {
                 parent: parent.clone(),
@@ -126,6 +151,7 @@ impl TfBuffer {
                 edge.samples.pop_front();
             }
         }
+        rejected
     }
 
     /// The frames from `frame` up to its root, `frame` first.
@@ -289,8 +315,8 @@ mod tests {
     #[test]
     fn a_chain_through_a_static_transform_interpolates_between_samples() {
         let mut buffer = TfBuffer::new(TfParams::default());
-        buffer.insert(&tf("world", "base", 1_000_000_000, at(0.0, 0.0)), false);
-        buffer.insert(&tf("world", "base", 2_000_000_000, at(10.0, 1.0)), false);
+        let _ = buffer.insert(&tf("world", "base", 1_000_000_000, at(0.0, 0.0)), false);
+        let _ = buffer.insert(&tf("world", "base", 2_000_000_000, at(10.0, 1.0)), false);
         buffer.insert(
             &tf("base", "lidar", 0, Isometry::translation(0.0, 0.0, 2.0)),
             true,
@@ -308,7 +334,7 @@ mod tests {
     #[test]
     fn a_time_outside_the_samples_beyond_the_tolerance_is_an_error() {
         let mut buffer = TfBuffer::new(TfParams::default());
-        buffer.insert(&tf("world", "lidar", 1_000_000_000, at(0.0, 0.0)), false);
+        let _ = buffer.insert(&tf("world", "lidar", 1_000_000_000, at(0.0, 0.0)), false);
         assert!(buffer.lookup("world", "lidar", 1_040_000_000).is_ok());
         let err = buffer.lookup("world", "lidar", 1_100_000_000).unwrap_err();
         assert!(err.to_string().contains("outside its samples"), "{err}");
@@ -317,7 +343,7 @@ mod tests {
     #[test]
     fn an_unknown_or_unconnected_frame_is_named() {
         let mut buffer = TfBuffer::new(TfParams::default());
-        buffer.insert(&tf("map", "a", 0, at(0.0, 0.0)), true);
+        let _ = buffer.insert(&tf("map", "a", 0, at(0.0, 0.0)), true);
         assert_eq!(
             buffer.lookup("world", "lidar", 0).unwrap_err(),
             LookupError::UnknownFrame("lidar".into())
@@ -326,5 +352,27 @@ mod tests {
             buffer.lookup("world", "a", 0),
             Err(LookupError::NotConnected { .. })
         ));
+    }
+
+    #[test]
+    fn a_quaternion_far_from_unit_is_left_out_and_a_nearly_unit_one_normalised() {
+        let mut buffer = TfBuffer::new(TfParams::default());
+        let mut zero = tf("world", "a", 0, at(1.0, 0.0));
+        zero.transforms[0].transform.rotation = crate::ros2::Quaternion {
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+            w: 0.0,
+        };
+        let rejected = buffer.insert(&zero, true);
+        assert_eq!(rejected.len(), 1);
+        assert!(rejected[0].contains("world -> a") && rejected[0].contains("norm 0"));
+        assert!(!buffer.has_frame("a"));
+        let mut near = tf("world", "b", 0, at(2.0, 0.0));
+        near.transforms[0].transform.rotation.w = 0.97;
+        assert!(buffer.insert(&near, true).is_empty());
+        let pose = buffer.lookup("world", "b", 0).unwrap();
+        assert!((pose.rotation.norm() - 1.0).abs() < 1e-12);
+        assert!((pose.translation.vector.x - 2.0).abs() < 1e-12);
     }
 }

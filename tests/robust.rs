@@ -161,3 +161,152 @@ fn a_killed_process_leaves_nothing_under_the_output_name_and_a_rerun_succeeds() 
     run_ok(&["process", s(log), "-o", s(&out), "-q"]);
     assert_eq!(clouds_in(&out), 12);
 }
+
+mod cases {
+    //! The rest of the bad-input list: each a clear message and a nonzero exit, or a warning.
+
+    use std::collections::BTreeMap;
+
+    use scanmap::mcap_io::{LogWriter, WriterParams};
+    use scanmap::pointcloud::xyzi_cloud;
+    use scanmap::ros2::{
+        self, Header, PointCloud2, Quaternion, TFMessage, Time, Transform, TransformStamped,
+        Vector3,
+    };
+
+    use super::*;
+
+    fn tf_message(w: f64) -> TFMessage {
+        TFMessage {
+            transforms: vec![TransformStamped {
+                header: Header {
+                    stamp: Time::from_nanos(0),
+                    frame_id: "world".into(),
+                },
+                child_frame_id: "velodyne".into(),
+                transform: Transform {
+                    translation: Vector3 {
+                        x: 0.0,
+                        y: 0.0,
+                        z: 1.7,
+                    },
+                    rotation: Quaternion {
+                        x: 0.0,
+                        y: 0.0,
+                        z: 0.0,
+                        w,
+                    },
+                },
+            }],
+        }
+    }
+
+    #[test]
+    fn a_log_with_no_messages_names_what_it_has() {
+        let dir = tempfile::tempdir().unwrap();
+        let empty = dir.path().join("empty.mcap");
+        LogWriter::create(&empty, &WriterParams::default())
+            .unwrap()
+            .finish()
+            .unwrap();
+        let err = run_err(&["process", s(&empty), "-o", s(&dir.path().join("o.mcap"))]);
+        assert!(
+            err.contains("empty.mcap") && err.contains("no channels"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn a_cloud_channel_without_a_schema_is_not_taken_for_a_cloud() {
+        let dir = tempfile::tempdir().unwrap();
+        let log = dir.path().join("noschema.mcap");
+        let mut writer = LogWriter::create(&log, &WriterParams::default()).unwrap();
+        let channel = writer
+            .add_raw_channel("/points", 0, "cdr", &BTreeMap::new())
+            .unwrap();
+        let cloud = xyzi_cloud(&[[1.0, 2.0, 3.0, 0.5]], "velodyne", Time::default());
+        writer
+            .write(channel, 0, &ros2::cdr::encode(&cloud).unwrap())
+            .unwrap();
+        writer.finish().unwrap();
+        let err = run_err(&["process", s(&log), "-o", s(&dir.path().join("o.mcap"))]);
+        assert!(err.contains("/points (no schema)"), "{err}");
+    }
+
+    #[test]
+    fn a_rotation_that_is_no_quaternion_is_left_out_with_a_warning() {
+        let dir = tempfile::tempdir().unwrap();
+        let log = dir.path().join("badquat.mcap");
+        let mut writer = LogWriter::create(&log, &WriterParams::default()).unwrap();
+        let tf = writer.add_channel::<TFMessage>("/tf_static").unwrap();
+        let points = writer.add_channel::<PointCloud2>("/points").unwrap();
+        writer.write_message(tf, 0, &tf_message(0.0)).unwrap();
+        let cloud = xyzi_cloud(&[[1.0, 2.0, 0.0, 0.5]], "velodyne", Time::default());
+        writer.write_message(points, 0, &cloud).unwrap();
+        writer.finish().unwrap();
+        let out = run(&["process", s(&log), "-o", s(&dir.path().join("o.mcap"))]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            stderr.contains("world -> velodyne") && stderr.contains("norm 0"),
+            "{stderr}"
+        );
+        // Without it the cloud has no pose: every cloud failed, so the run fails.
+        assert_eq!(out.status.code(), Some(1), "{stderr}");
+        let strict = run_err(&[
+            "process",
+            s(&log),
+            "-o",
+            s(&dir.path().join("s.mcap")),
+            "--strict",
+        ]);
+        assert!(
+            strict.contains("norm 0") && strict.contains("--strict"),
+            "{strict}"
+        );
+    }
+
+    #[test]
+    fn non_finite_points_in_a_bin_are_kept_by_convert_and_dropped_by_process() {
+        let dir = tempfile::tempdir().unwrap();
+        let seq = dir.path().join("seq");
+        synth(&seq, 2, 4, 100);
+        let scan = seq.join("velodyne/000001.bin");
+        let mut bytes = std::fs::read(&scan).unwrap();
+        let finite = bytes.len() / 16 - 2;
+        bytes[0..4].copy_from_slice(&f32::NAN.to_le_bytes());
+        bytes[20..24].copy_from_slice(&f32::INFINITY.to_le_bytes());
+        std::fs::write(&scan, &bytes).unwrap();
+        let log = dir.path().join("nan.mcap");
+        run_ok(&["convert", s(&seq), "-o", s(&log), "-q"]);
+        let clouds: Vec<_> = messages(&log)
+            .into_iter()
+            .filter(|m| m.0 == "/kitti/velodyne_points")
+            .collect();
+        let cloud: PointCloud2 = ros2::cdr::decode(&clouds[1].3, "cloud").unwrap();
+        assert!(
+            cloud.data == &bytes[..],
+            "the scan's bytes are kept as they are"
+        );
+        let out = dir.path().join("map.mcap");
+        run_ok(&["process", s(&log), "-o", s(&out), "-q"]);
+        let registered: Vec<_> = messages(&out)
+            .into_iter()
+            .filter(|m| m.0 == "/scanmap/points_world")
+            .collect();
+        let cloud: PointCloud2 = ros2::cdr::decode(&registered[1].3, "cloud").unwrap();
+        assert_eq!(cloud.width as usize, finite);
+    }
+
+    #[test]
+    fn an_output_that_cannot_be_written_is_an_error_naming_it() {
+        let (_, log) = super::log();
+        let target = "/proc/scanmap-cannot-write-here.mcap";
+        let err = run_err(&["process", s(log), "-o", target]);
+        assert!(err.contains(target), "{err}");
+        let dir = tempfile::tempdir().unwrap();
+        let seq = dir.path().join("seq");
+        synth(&seq, 1, 4, 100);
+        let err = run_err(&["convert", s(&seq), "-o", target]);
+        assert!(err.contains(target), "{err}");
+    }
+}

@@ -610,7 +610,14 @@ impl Run<'_> {
             && is_type(schema, TFMessage::TYPE_NAME)
         {
             match ros2::cdr::decode::<TFMessage>(message.data, TFMessage::TYPE_NAME) {
-                Ok(tf) => self.tf.insert(&tf, topic == names::TF_STATIC_TOPIC),
+                Ok(tf) => {
+                    for why in self.tf.insert(&tf, topic == names::TF_STATIC_TOPIC) {
+                        self.fault(
+                            format!("{topic} at log time {}: {why}", message.log_time),
+                            events,
+                        )?;
+                    }
+                }
                 Err(e) => self.fault(
                     format!("{topic} at log time {}: {e}", message.log_time),
                     events,

@@ -103,7 +103,14 @@ pub fn view(
         let topic = message.channel.topic.as_str();
         if topic == names::TF_TOPIC || topic == names::TF_STATIC_TOPIC {
             match ros2::cdr::decode::<TFMessage>(message.data, TFMessage::TYPE_NAME) {
-                Ok(m) => tf.insert(&m, topic == names::TF_STATIC_TOPIC),
+                Ok(m) => {
+                    for why in tf.insert(&m, topic == names::TF_STATIC_TOPIC) {
+                        note(
+                            format!("{topic} at log time {}: {why}", message.log_time),
+                            &mut warnings,
+                        );
+                    }
+                }
                 Err(e) => note(
                     format!("{topic} at log time {}: skipped: {e}", message.log_time),
                     &mut warnings,
