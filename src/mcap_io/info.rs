@@ -91,28 +91,8 @@ pub fn log_info(bytes: &[u8], path: &Path) -> Result<LogInfo> {
         .channels
         .values()
         .map(|c| {
-            let messages = stats
-                .channel_message_counts
-                .get(&c.id)
-                .copied()
-                .unwrap_or(0);
-            ChannelInfo {
-                id: c.id,
-                topic: c.topic.clone(),
-                schema: c
-                    .schema
-                    .as_ref()
-                    .map(|s| s.name.clone())
-                    .unwrap_or_default(),
-                schema_encoding: c
-                    .schema
-                    .as_ref()
-                    .map(|s| s.encoding.clone())
-                    .unwrap_or_default(),
-                message_encoding: c.message_encoding.clone(),
-                messages,
-                rate_hz: rate(messages, duration_s),
-            }
+            let messages = stats.channel_message_counts.get(&c.id).copied();
+            channel_info(c, messages.unwrap_or(0), duration_s)
         })
         .collect();
     channels.sort_by(|a, b| a.topic.cmp(&b.topic).then(a.id.cmp(&b.id)));
@@ -167,26 +147,7 @@ fn scanned_info(file_bytes: u64, path: &Path, profile: String, library: String) 
         .summary()
         .channels
         .values()
-        .map(|c| {
-            let n = counts.get(&c.id).copied().unwrap_or(0);
-            ChannelInfo {
-                id: c.id,
-                topic: c.topic.clone(),
-                schema: c
-                    .schema
-                    .as_ref()
-                    .map(|s| s.name.clone())
-                    .unwrap_or_default(),
-                schema_encoding: c
-                    .schema
-                    .as_ref()
-                    .map(|s| s.encoding.clone())
-                    .unwrap_or_default(),
-                message_encoding: c.message_encoding.clone(),
-                messages: n,
-                rate_hz: rate(n, duration_s),
-            }
-        })
+        .map(|c| channel_info(c, counts.get(&c.id).copied().unwrap_or(0), duration_s))
         .collect();
     channels.sort_by(|a, b| a.topic.cmp(&b.topic).then(a.id.cmp(&b.id)));
     let report = reader.recovered().cloned().unwrap_or_default();
@@ -207,6 +168,21 @@ fn scanned_info(file_bytes: u64, path: &Path, profile: String, library: String) 
         compression: BTreeMap::new(),
         recovered,
     })
+}
+
+/// A channel's line: its names and encodings, and `messages` over `duration_s`.
+fn channel_info(c: &mcap::Channel<'_>, messages: u64, duration_s: f64) -> ChannelInfo {
+    let schema =
+        |f: fn(&mcap::Schema<'_>) -> String| c.schema.as_deref().map(f).unwrap_or_default();
+    ChannelInfo {
+        id: c.id,
+        topic: c.topic.clone(),
+        schema: schema(|s| s.name.clone()),
+        schema_encoding: schema(|s| s.encoding.clone()),
+        message_encoding: c.message_encoding.clone(),
+        messages,
+        rate_hz: rate(messages, duration_s),
+    }
 }
 
 /// Messages per second; a single message (or none) over no time has no rate.

@@ -231,16 +231,7 @@ impl SceneLogger {
             self.publish_path()?;
         }
         let recent = &self.path[self.path_published.saturating_sub(1)..];
-        self.log(
-            TRAJECTORY_RECENT,
-            &rerun::LineStrips3D::new([recent.to_vec()])
-                .with_colors([rerun::Color::from_rgb(
-                    TRAJECTORY_COLOR[0],
-                    TRAJECTORY_COLOR[1],
-                    TRAJECTORY_COLOR[2],
-                )])
-                .with_radii([TRAJECTORY_RADIUS]),
-        )
+        self.log(TRAJECTORY_RECENT, &path_line(recent.to_vec()))
     }
 
     /// Logs the path since the last stretch as a stretch of its own, which stays shown.
@@ -250,16 +241,7 @@ impl SceneLogger {
         let entity = trajectory_entity(self.stretches);
         self.stretches += 1;
         self.path_published = self.path.len();
-        self.log(
-            &entity,
-            &rerun::LineStrips3D::new([stretch])
-                .with_colors([rerun::Color::from_rgb(
-                    TRAJECTORY_COLOR[0],
-                    TRAJECTORY_COLOR[1],
-                    TRAJECTORY_COLOR[2],
-                )])
-                .with_radii([TRAJECTORY_RADIUS]),
-        )
+        self.log(&entity, &path_line(stretch))
     }
 
     /// Logs the grid of `process` topic `topic` (`/scanmap/grid/scan`, `…/window_N`,
@@ -348,6 +330,14 @@ impl SceneLogger {
             None => Ok(None),
         }
     }
+}
+
+/// A stretch of the path, in the path's colour and width.
+fn path_line(points: Vec<[f32; 3]>) -> rerun::LineStrips3D {
+    let [r, g, b] = TRAJECTORY_COLOR;
+    rerun::LineStrips3D::new([points])
+        .with_colors([rerun::Color::from_rgb(r, g, b)])
+        .with_radii([TRAJECTORY_RADIUS])
 }
 
 fn transform(iso: &Isometry) -> rerun::Transform3D {
