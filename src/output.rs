@@ -2,7 +2,7 @@
 //! when complete, so an interrupted run never leaves a half-written file under the real name.
 
 use std::fs::File;
-use std::io::BufWriter;
+use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
@@ -52,13 +52,20 @@ impl AtomicFile {
     }
 
     /// A buffered writer over the temporary file.
-    pub fn writer(&self) -> Result<BufWriter<File>> {
+    pub fn writer(&self) -> Result<BufWriter<Writeback>> {
         let file = self
             .temp
             .as_file()
             .try_clone()
             .map_err(|e| Error::io(self.temp.path(), e))?;
-        Ok(BufWriter::with_capacity(1 << 20, file))
+        Ok(BufWriter::with_capacity(
+            1 << 20,
+            Writeback {
+                file,
+                written: 0,
+                started: 0,
+            },
+        ))
     }
 
     /// Where the file is while it is written (for writers that open it by name).
@@ -84,10 +91,61 @@ impl AtomicFile {
     }
 }
 
+/// A file that asks the kernel to start writing its bytes to disk every [`WRITEBACK_BYTES`],
+/// without waiting for it, so that the flush when it is committed has little left to wait for.
+#[derive(Debug)]
+pub struct Writeback {
+    file: File,
+    written: u64,
+    started: u64,
+}
+
+/// How many written bytes [`Writeback`] lets accumulate before it starts their write-back.
+pub const WRITEBACK_BYTES: u64 = 8 << 20;
+
+impl Write for Writeback {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let n = self.file.write(buf)?;
+        self.written += n as u64;
+        if self.written - self.started >= WRITEBACK_BYTES {
+            self.start_writeback();
+        }
+        Ok(n)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.file.flush()
+    }
+}
+
+impl Writeback {
+    /// Starts writing what was written since the last call to disk. Only a hint: where the
+    /// system cannot, the flush on commit does it all.
+    #[cfg(target_os = "linux")]
+    fn start_writeback(&mut self) {
+        use std::os::fd::AsRawFd;
+        let (start, len) = (self.started as i64, (self.written - self.started) as i64);
+        // SAFETY: a plain system call on a file descriptor this struct owns; it reads no memory.
+        unsafe {
+            libc::sync_file_range(
+                self.file.as_raw_fd(),
+                start,
+                len,
+                libc::SYNC_FILE_RANGE_WRITE,
+            );
+        }
+        self.started = self.written;
+    }
+
+    #[cfg(not(target_os = "linux"))]
+    fn start_writeback(&mut self) {
+        self.started = self.written;
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::io::Write;
 
     #[test]
     fn nothing_appears_under_the_name_until_commit() {

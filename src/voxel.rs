@@ -55,16 +55,19 @@ impl VoxelMap {
     pub fn add_near(&mut self, points: &[Point], x: f64, y: f64, range: f64) {
         let r2 = (range * range) as f32;
         let (x, y) = (x as f32, y as f32);
-        let near: Vec<Point> = points
-            .iter()
-            .filter(|p| (p[0] - x).powi(2) + (p[1] - y).powi(2) <= r2)
-            .copied()
-            .collect();
-        self.add(&near);
+        self.add_all(
+            points
+                .iter()
+                .filter(|p| (p[0] - x).powi(2) + (p[1] - y).powi(2) <= r2),
+        );
     }
 
     /// Adds one scan's world-frame points.
     pub fn add(&mut self, points: &[Point]) {
+        self.add_all(points.iter());
+    }
+
+    fn add_all<'p>(&mut self, points: impl Iterator<Item = &'p Point>) {
         self.scans += 1;
         let scan = self.scans;
         let inv = 1.0 / self.size;

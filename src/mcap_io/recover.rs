@@ -159,6 +159,24 @@ pub(crate) fn scan(
 
 /// A chunk's records, decompressed and CRC-checked, or what is wrong with it.
 pub(crate) fn chunk_records(body: &[u8]) -> std::result::Result<Vec<u8>, String> {
+    let mut records = Vec::new();
+    chunk_records_into(body, &mut Unpacker::default(), &mut records)?;
+    Ok(records)
+}
+
+/// Decompression state kept from chunk to chunk.
+#[derive(Default)]
+pub(crate) struct Unpacker {
+    zstd: Option<zstd::bulk::Decompressor<'static>>,
+}
+
+/// Decompresses and CRC-checks a chunk's records into `records` (whose allocation is reused),
+/// or says what is wrong with it.
+pub(crate) fn chunk_records_into(
+    body: &[u8],
+    unpacker: &mut Unpacker,
+    records: &mut Vec<u8>,
+) -> std::result::Result<(), String> {
     let Record::Chunk { header, data } =
         mcap::parse_record(op::CHUNK, body).map_err(|e| format!("unreadable header ({e})"))?
     else {
@@ -171,14 +189,24 @@ pub(crate) fn chunk_records(body: &[u8]) -> std::result::Result<Vec<u8>, String>
         ));
     }
     let want = header.uncompressed_size as usize;
-    let records = match header.compression.as_str() {
-        "" => data.into_owned(),
-        "zstd" => zstd::bulk::decompress(&data, want).map_err(|e| format!("zstd: {e}"))?,
+    records.clear();
+    match header.compression.as_str() {
+        "" => records.extend_from_slice(&data),
+        "zstd" => {
+            let zstd = match &mut unpacker.zstd {
+                Some(d) => d,
+                none => {
+                    none.insert(zstd::bulk::Decompressor::new().map_err(|e| format!("zstd: {e}"))?)
+                }
+            };
+            records.reserve(want);
+            zstd.decompress_to_buffer(&data[..], records)
+                .map_err(|e| format!("zstd: {e}"))?;
+        }
         "lz4" => {
-            let mut out = Vec::with_capacity(want);
+            records.reserve(want);
             let mut decoder = lz4::Decoder::new(&data[..]).map_err(|e| format!("lz4: {e}"))?;
-            std::io::copy(&mut decoder, &mut out).map_err(|e| format!("lz4: {e}"))?;
-            out
+            std::io::copy(&mut decoder, records).map_err(|e| format!("lz4: {e}"))?;
         }
         other => return Err(format!("unknown compression {other:?}")),
     };
@@ -188,10 +216,10 @@ pub(crate) fn chunk_records(body: &[u8]) -> std::result::Result<Vec<u8>, String>
             records.len()
         ));
     }
-    if header.uncompressed_crc != 0 && crc32fast::hash(&records) != header.uncompressed_crc {
+    if header.uncompressed_crc != 0 && crc32fast::hash(records) != header.uncompressed_crc {
         return Err("CRC mismatch".into());
     }
-    Ok(records)
+    Ok(())
 }
 
 /// What can be decompressed of a chunk whose end is cut off: `body` is its record from the

@@ -10,7 +10,6 @@
 //! and before the messages that use them); before a chunk copied from an input log, outside.
 
 use std::collections::{BTreeMap, HashMap, VecDeque};
-use std::fs::File;
 use std::io::{BufWriter, Cursor, Write};
 use std::path::Path;
 use std::sync::mpsc;
@@ -185,7 +184,7 @@ fn seal(
 
 /// The output stream, counting bytes and the CRC of the data section as they pass.
 struct Sink {
-    out: BufWriter<File>,
+    out: BufWriter<crate::output::Writeback>,
     position: u64,
     crc: crc32fast::Hasher,
 }

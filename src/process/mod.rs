@@ -14,6 +14,7 @@
 
 mod mapper;
 mod pictures;
+mod voxel_worker;
 
 use std::collections::{BTreeMap, VecDeque};
 use std::path::{Path, PathBuf};
@@ -32,9 +33,9 @@ use crate::ros2::{
     Time,
 };
 use crate::tf::{TfBuffer, TfParams};
-use crate::voxel::VoxelMap;
 use mapper::Mapper;
 use pictures::PictureDir;
+use voxel_worker::VoxelWorker;
 
 /// What `process` does beyond the defaults.
 #[derive(Debug, Clone)]
@@ -144,7 +145,7 @@ struct Pending {
 
 /// Scans registered and observed ahead of the one being finished: enough to keep both cores
 /// busy while the map takes scans in order, few enough to bound memory.
-const IN_FLIGHT: usize = 2;
+const IN_FLIGHT: usize = 6;
 
 /// Emptied per-scan buffers, reused: a fresh multi-megabyte buffer costs a page fault per
 /// 4 KiB.
@@ -155,11 +156,8 @@ struct Buffers {
 }
 
 impl Buffers {
-    /// Keeps a scan's buffers, as many as the scans in flight need.
-    fn recycle(&mut self, points: Vec<Point>, bytes: Vec<u8>) {
-        if self.points.len() <= IN_FLIGHT {
-            self.points.push(points);
-        }
+    /// Keeps a scan's encoding buffer, as many as the scans in flight need.
+    fn recycle(&mut self, bytes: Vec<u8>) {
         if self.bytes.len() <= IN_FLIGHT {
             self.bytes.push(bytes);
         }
@@ -226,7 +224,7 @@ struct Run<'p> {
     channels: Channels,
     tf: TfBuffer,
     mapper: Mapper,
-    voxels: VoxelMap,
+    voxels: VoxelWorker,
     trajectory: Vec<PoseStamped>,
     pending: VecDeque<Pending>,
     in_flight: VecDeque<InFlight>,
@@ -428,7 +426,7 @@ pub fn process_observed<'a>(
         channels,
         tf: TfBuffer::new(params.tf.clone()),
         mapper: Mapper::new(params.mapper.clone()),
-        voxels: VoxelMap::new(params.voxel),
+        voxels: VoxelWorker::new(params.voxel),
         trajectory: Vec::new(),
         pending: VecDeque::new(),
         in_flight: VecDeque::new(),
@@ -629,6 +627,11 @@ impl Run<'_> {
             return Ok(());
         }
         self.clouds += 1;
+        while let Some(spent) = self.voxels.spent() {
+            if self.buffers.points.len() <= IN_FLIGHT {
+                self.buffers.points.push(spent);
+            }
+        }
         let points = self.buffers.points.pop().unwrap_or_default();
         match decode_cloud(message, points) {
             Ok((header, points)) => self.pending.push_back(Pending {
@@ -767,18 +770,6 @@ impl Run<'_> {
             registered,
         } = prepared;
         let sensor = scan.world_from_sensor.translation.vector;
-        // On this thread: a join would queue behind the pool's work on later scans.
-        let grids = self.mapper.add(observation);
-        let half_extent = 0.5 * self.params.mapper.extent;
-        self.voxels
-            .add_near(&points, sensor.x, sensor.y, half_extent);
-        self.trajectory.push(PoseStamped {
-            header: Header {
-                stamp: scan.at.stamp,
-                frame_id: scan.world.clone(),
-            },
-            pose: (&scan.world_from_sensor).into(),
-        });
         if let Some(observer) = self.observer.as_deref_mut() {
             let stamp = scan.at.stamp.to_nanos();
             if self.scans == 0 {
@@ -789,9 +780,22 @@ impl Run<'_> {
         }
         self.scans += 1;
         self.points += points.len() as u64;
+        let half_extent = 0.5 * self.params.mapper.extent;
+        self.voxels
+            .add_near(points, sensor.x, sensor.y, half_extent)
+            .map_err(|_| self.voxels_stopped())?;
+        // On this thread: a join would queue behind the pool's work on later scans.
+        let grids = self.mapper.add(observation);
+        self.trajectory.push(PoseStamped {
+            header: Header {
+                stamp: scan.at.stamp,
+                frame_id: scan.world.clone(),
+            },
+            pose: (&scan.world_from_sensor).into(),
+        });
         let registered = registered?;
         self.write_scan(&scan.at, &registered, grids)?;
-        self.buffers.recycle(points, registered);
+        self.buffers.recycle(registered);
         let every = self.params.map_every.max(1);
         if self.scans.is_multiple_of(every) {
             self.publish_voxels_behind(&scan.at, &scan.world)?;
@@ -801,6 +805,13 @@ impl Run<'_> {
         }
         self.last_scan = Some(scan.at);
         Ok(())
+    }
+
+    fn voxels_stopped(&self) -> Error {
+        Error::Log {
+            path: self.input.clone(),
+            message: "the voxel map's thread stopped".into(),
+        }
     }
 
     /// Writes a grid message (and its picture) at the time of scan `at`.
@@ -871,7 +882,10 @@ impl Run<'_> {
         if let Some(sensor) = self.trajectory.last().map(|p| p.pose.position) {
             let radius = 0.5 * self.params.mapper.extent;
             let stale = self.params.map_every as u32;
-            let far = self.voxels.evict_behind(sensor.x, sensor.y, radius, stale);
+            let far = self
+                .voxels
+                .evict_behind(sensor.x, sensor.y, radius, stale)
+                .map_err(|_| self.voxels_stopped())?;
             if !far.is_empty() {
                 self.publish_map_points(at, world, &far)?;
             }
@@ -913,7 +927,7 @@ impl Run<'_> {
             if self.map_published_at != self.scans {
                 self.publish_map(&at, &world)?;
             }
-            let rest = self.voxels.points();
+            let rest = self.voxels.points().map_err(|_| self.voxels_stopped())?;
             self.publish_map_points(&at, &world, &rest)?;
             if let (Some(pictures), Some((window, cells))) = (&mut self.pictures, self.mapper.map())
             {
