@@ -172,17 +172,12 @@ impl Layout {
     pub fn points_into(&self, data: &[u8], out: &mut Vec<Point>) {
         out.clear();
         out.reserve(self.width * self.height);
-        if self.is_packed_xyzi_f32() {
-            let bytes = &data[..16 * self.width * self.height];
-            out.extend(
-                bytes
-                    .chunks_exact(16)
-                    .map(|p| {
-                        let f = |i: usize| f32::from_le_bytes([p[i], p[i + 1], p[i + 2], p[i + 3]]);
-                        [f(0), f(4), f(8), f(12)]
-                    })
-                    .filter(|p| p[0].is_finite() && p[1].is_finite() && p[2].is_finite()),
-            );
+        if self.is_packed_xyzi_f32() && cfg!(target_endian = "little") {
+            // The bytes are the points: one copy, then the non-finite ones are dropped.
+            let n = self.width * self.height;
+            out.resize(n, [0.0; 4]);
+            bytemuck::cast_slice_mut::<Point, u8>(out).copy_from_slice(&data[..16 * n]);
+            out.retain(|p| p[0].is_finite() && p[1].is_finite() && p[2].is_finite());
             return;
         }
         for row in 0..self.height {

@@ -194,6 +194,7 @@ fn prepare(
     let sensor = Point3::from(world_from_sensor.translation.vector);
     let observation = mapper::observe(mapper, &points, &sensor);
     let message = pointcloud::xyzi_cloud(&points, world, cloud.stamp);
+    bytes.clear();
     bytes.reserve(points.len() * 16 + 256);
     let registered = ros2::cdr::encode_into(&message, &mut bytes).map(|()| bytes);
     Prepared {
@@ -628,7 +629,7 @@ impl Run<'_> {
         }
         self.clouds += 1;
         while let Some(spent) = self.voxels.spent() {
-            if self.buffers.points.len() <= IN_FLIGHT {
+            if self.buffers.points.len() <= 2 * IN_FLIGHT {
                 self.buffers.points.push(spent);
             }
         }
