@@ -113,9 +113,9 @@ impl Ground {
         let span = |n: usize| (n as f64 * window.resolution / resolution).ceil() as usize + 1;
         let (width, height) = (span(window.width), span(window.height));
         let mut lowest = vec![f32::INFINITY; width * height];
+        let inv = 1.0 / resolution;
         let index = |x: f64, y: f64| {
-            let (i, j) = cell_of(x, y, resolution);
-            let (i, j) = (i - lo.0, j - lo.1);
+            let (i, j) = ((x * inv).floor() as i64 - lo.0, (y * inv).floor() as i64 - lo.1);
             (i >= 0 && j >= 0 && (i as usize) < width && (j as usize) < height)
                 .then(|| j as usize * width + i as usize)
         };
@@ -350,11 +350,12 @@ pub fn scan_evidence(
     // Deduplicate: one ray per (end cell, height step, end kind). Neighbours in a scan often
     // share their key, so repeats are dropped before the sort.
     let mut rays: Vec<u64> = Vec::with_capacity(points.len() / 2);
+    let (max_r2, inv_step) = (max_range * max_range, 1.0 / params.height_step);
     let keys = points.iter().filter_map(|p| {
         let (dx, dy) = (p[0] as f64 - sensor.x, p[1] as f64 - sensor.y);
-        let r = (dx * dx + dy * dy).sqrt();
-        let (x, y, z, truncated) = if r > max_range {
-            let f = max_range / r;
+        let r2 = dx * dx + dy * dy;
+        let (x, y, z, truncated) = if r2 > max_r2 {
+            let f = max_range / r2.sqrt();
             let z = sensor.z + (p[2] as f64 - sensor.z) * f;
             (sensor.x + dx * f, sensor.y + dy * f, z, true)
         } else {
@@ -373,7 +374,7 @@ pub fn scan_evidence(
                 End::Nothing
             }
         };
-        let zq = ((z / params.height_step).round() as i64).clamp(-(1 << 20), 1 << 20) + (1 << 20);
+        let zq = ((z * inv_step).round() as i64).clamp(-(1 << 20), 1 << 20) + (1 << 20);
         Some((index as u64) << 24 | (zq as u64) << 2 | end as u64)
     });
     for key in keys {
@@ -381,7 +382,7 @@ pub fn scan_evidence(
             rays.push(key);
         }
     }
-    rays.sort_unstable();
+    radsort::sort(&mut rays);
     rays.dedup();
 
     let (su, sv) = (
