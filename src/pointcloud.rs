@@ -171,7 +171,7 @@ impl Layout {
     /// Like [`points`](Self::points), into `out` (emptied first), reusing its memory.
     pub fn points_into(&self, data: &[u8], out: &mut Vec<Point>) {
         out.clear();
-        out.reserve(self.width * self.height);
+        out.reserve_exact(self.width * self.height);
         if self.is_packed_xyzi_f32() && cfg!(target_endian = "little") {
             // The bytes are the points: one copy, then the non-finite ones are dropped.
             let n = self.width * self.height;

@@ -115,7 +115,10 @@ impl Ground {
         let mut lowest = vec![f32::INFINITY; width * height];
         let inv = 1.0 / resolution;
         let index = |x: f64, y: f64| {
-            let (i, j) = ((x * inv).floor() as i64 - lo.0, (y * inv).floor() as i64 - lo.1);
+            let (i, j) = (
+                (x * inv).floor() as i64 - lo.0,
+                (y * inv).floor() as i64 - lo.1,
+            );
             (i >= 0 && j >= 0 && (i as usize) < width && (j as usize) < height)
                 .then(|| j as usize * width + i as usize)
         };

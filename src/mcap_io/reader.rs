@@ -53,65 +53,6 @@ pub struct RawChunk<'a> {
     pub message_indexes: &'a [u8],
 }
 
-/// Chunks read and decompressed ahead of the one being read.
-const READ_AHEAD: usize = 1;
-
-/// A chunk as read ahead: its index in the summary, its bytes as stored (the record and its
-/// message indexes), and its records decompressed, or what is wrong with them.
-struct Fetched {
-    index: usize,
-    raw: Vec<u8>,
-    unpacked: Vec<u8>,
-    records: std::result::Result<(), String>,
-}
-
-impl Default for Fetched {
-    fn default() -> Self {
-        Fetched {
-            index: 0,
-            raw: Vec::new(),
-            unpacked: Vec::new(),
-            records: Ok(()),
-        }
-    }
-}
-
-/// The reading side of [`LogReader::read_ahead`].
-struct ReadAhead {
-    fetched: std::sync::mpsc::Receiver<Result<Fetched>>,
-    recycle: std::sync::mpsc::Sender<Fetched>,
-    /// Chunks that arrived before they were asked for.
-    early: HashMap<usize, Fetched>,
-    path: PathBuf,
-}
-
-impl ReadAhead {
-    /// The chunk with summary index `k`.
-    fn take(&mut self, k: usize) -> Result<Fetched> {
-        if let Some(f) = self.early.remove(&k) {
-            return Ok(f);
-        }
-        loop {
-            let Ok(f) = self.fetched.recv() else {
-                return Err(Error::Log {
-                    path: self.path.clone(),
-                    message: format!("chunk {k} of the summary was asked for twice"),
-                });
-            };
-            let f = f?;
-            if f.index == k {
-                return Ok(f);
-            }
-            self.early.insert(f.index, f);
-        }
-    }
-
-    /// Hands a chunk's buffers back for the next one.
-    fn recycle(&self, f: Fetched) {
-        let _ = self.recycle.send(f);
-    }
-}
-
 /// Largest chunk (compressed or not) or record a log may hold; a bigger one is taken for a
 /// corrupt length rather than allocated.
 pub const MAX_RECORD_BYTES: usize = 1 << 30;
@@ -260,84 +201,88 @@ impl LogReader {
             .filter_map(|(k, c)| Some((c.compressed_data_offset().ok()?, k)))
             .collect();
         let mut reader = IndexedReader::new_with_options(&plain, options).map_err(fail)?;
-        std::thread::scope(|scope| {
-            let mut ahead = self.read_ahead(scope);
-            while let Some(event) = reader.next_event() {
-                match event.map_err(fail)? {
-                    IndexedReadEvent::ReadChunkRequest { offset, length } => {
-                        let Some(&k) = by_offset.get(&offset) else {
-                            return Err(Error::Log {
-                                path: self.path.clone(),
-                                message: format!("no chunk in the summary at byte offset {offset}"),
-                            });
-                        };
-                        let fetched = ahead.take(k)?;
-                        let index = &self.summary.chunk_indexes[k];
-                        let skipped;
-                        let records = match &fetched.records {
-                            Ok(()) => {
-                                let (record, message_indexes) =
-                                    fetched.raw.split_at(index.chunk_length as usize);
-                                visit(LogEvent::Chunk(RawChunk {
-                                    index,
-                                    record,
-                                    message_indexes,
-                                }))?;
-                                &fetched.unpacked
-                            }
-                            Err(fault) => {
-                                let message_indexes = &fetched.raw[index.chunk_length as usize..];
-                                let lost = message_count(message_indexes);
-                                visit(LogEvent::Damaged(format!(
-                                    "chunk at byte offset {} ({lost} messages, log time {:.6} .. \
+        // Kept from chunk to chunk: the chunk as stored, its records, the decompressor.
+        let (mut raw, mut unpacked) = (Vec::new(), Vec::new());
+        let mut unpacker = super::recover::Unpacker::default();
+        while let Some(event) = reader.next_event() {
+            match event.map_err(fail)? {
+                IndexedReadEvent::ReadChunkRequest { offset, length } => {
+                    let Some(&k) = by_offset.get(&offset) else {
+                        return Err(Error::Log {
+                            path: self.path.clone(),
+                            message: format!("no chunk in the summary at byte offset {offset}"),
+                        });
+                    };
+                    let index = &self.summary.chunk_indexes[k];
+                    let chunk = self.read_chunk(index, &mut raw)?;
+                    let unpacking = super::recover::chunk_records_into(
+                        chunk.record.get(9..).unwrap_or_default(),
+                        &mut unpacker,
+                        &mut unpacked,
+                    );
+                    let skipped;
+                    let records = match unpacking {
+                        Ok(()) => {
+                            let (record, message_indexes) =
+                                raw.split_at(index.chunk_length as usize);
+                            visit(LogEvent::Chunk(RawChunk {
+                                index,
+                                record,
+                                message_indexes,
+                            }))?;
+                            &unpacked
+                        }
+                        Err(fault) => {
+                            let message_indexes = &raw[index.chunk_length as usize..];
+                            let lost = message_count(message_indexes);
+                            visit(LogEvent::Damaged(format!(
+                                "chunk at byte offset {} ({lost} messages, log time {:.6} .. \
                                      {:.6} s): {fault}; its messages are skipped",
-                                    index.chunk_start_offset,
-                                    index.message_start_time as f64 / 1e9,
-                                    index.message_end_time as f64 / 1e9,
-                                )))?;
-                                skipped = skipped_records(length);
-                                &skipped
-                            }
-                        };
-                        if records.len() != length {
-                            return Err(Error::Log {
+                                index.chunk_start_offset,
+                                index.message_start_time as f64 / 1e9,
+                                index.message_end_time as f64 / 1e9,
+                            )))?;
+                            skipped = skipped_records(length);
+                            &skipped
+                        }
+                    };
+                    if records.len() != length {
+                        return Err(Error::Log {
+                            path: self.path.clone(),
+                            message: format!(
+                                "chunk at byte offset {}: {} bytes of records, not {length}",
+                                index.chunk_start_offset,
+                                records.len()
+                            ),
+                        });
+                    }
+                    reader
+                        .insert_chunk_record_data(offset, records)
+                        .map_err(fail)?;
+                }
+                IndexedReadEvent::Message { header, data } => {
+                    let channel =
+                        self.summary
+                            .channels
+                            .get(&header.channel_id)
+                            .ok_or_else(|| Error::Log {
                                 path: self.path.clone(),
                                 message: format!(
-                                    "chunk at byte offset {}: {} bytes of records, not {length}",
-                                    index.chunk_start_offset,
-                                    records.len()
+                                    "message at log time {} names unknown channel {}",
+                                    header.log_time, header.channel_id
                                 ),
-                            });
-                        }
-                        reader
-                            .insert_chunk_record_data(offset, records)
-                            .map_err(fail)?;
-                        ahead.recycle(fetched);
-                    }
-                    IndexedReadEvent::Message { header, data } => {
-                        let channel =
-                            self.summary
-                                .channels
-                                .get(&header.channel_id)
-                                .ok_or_else(|| Error::Log {
-                                    path: self.path.clone(),
-                                    message: format!(
-                                        "message at log time {} names unknown channel {}",
-                                        header.log_time, header.channel_id
-                                    ),
-                                })?;
-                        visit(LogEvent::Message(InputMessage {
-                            channel,
-                            sequence: header.sequence,
-                            log_time: header.log_time,
-                            publish_time: header.publish_time,
-                            data,
-                        }))?;
-                    }
+                            })?;
+                    visit(LogEvent::Message(InputMessage {
+                        channel,
+                        sequence: header.sequence,
+                        log_time: header.log_time,
+                        publish_time: header.publish_time,
+                        data,
+                    }))?;
                 }
             }
-            Ok(())
-        })
+        }
+        Ok(())
     }
 
     /// Reads `len` bytes at `offset` into `buffer`, checked against the file's size.
@@ -354,53 +299,12 @@ impl LogReader {
             });
         }
         buffer.clear();
+        // Exactly: buffers are reused, and a doubled one would stay doubled.
+        buffer.reserve_exact(len as usize);
         buffer.resize(len as usize, 0);
         self.file
             .read_exact_at(buffer, offset)
             .map_err(|e| Error::io(&self.path, e))
-    }
-
-    /// Starts reading and decompressing the chunks on a thread of `scope`, ahead of the
-    /// indexed reader and in the order it asks for them (start time, then file position).
-    fn read_ahead<'scope>(
-        &'scope self,
-        scope: &'scope std::thread::Scope<'scope, '_>,
-    ) -> ReadAhead {
-        let chunks = &self.summary.chunk_indexes;
-        let mut order: Vec<usize> = (0..chunks.len()).collect();
-        order.sort_by_key(|&k| (chunks[k].message_start_time, chunks[k].chunk_start_offset));
-        let (sender, fetched) = std::sync::mpsc::sync_channel(READ_AHEAD);
-        let (recycle, recycled) = std::sync::mpsc::channel::<Fetched>();
-        scope.spawn(move || {
-            let mut unpacker = super::recover::Unpacker::default();
-            for k in order {
-                let mut f = recycled.try_recv().unwrap_or_else(|_| Fetched::default());
-                f.index = k;
-                let read = self.read_chunk(&chunks[k], &mut f.raw).map(|chunk| {
-                    super::recover::chunk_records_into(
-                        chunk.record.get(9..).unwrap_or_default(),
-                        &mut unpacker,
-                        &mut f.unpacked,
-                    )
-                });
-                let done = match read {
-                    Ok(records) => {
-                        f.records = records;
-                        Ok(f)
-                    }
-                    Err(e) => Err(e),
-                };
-                if sender.send(done).is_err() {
-                    return; // the reader stopped
-                }
-            }
-        });
-        ReadAhead {
-            fetched,
-            recycle,
-            early: HashMap::new(),
-            path: self.path.clone(),
-        }
     }
 
     /// Reads a chunk record and its message indexes into `buffer`.

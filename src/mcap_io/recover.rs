@@ -199,12 +199,12 @@ pub(crate) fn chunk_records_into(
                     none.insert(zstd::bulk::Decompressor::new().map_err(|e| format!("zstd: {e}"))?)
                 }
             };
-            records.reserve(want);
+            records.reserve_exact(want);
             zstd.decompress_to_buffer(&data[..], records)
                 .map_err(|e| format!("zstd: {e}"))?;
         }
         "lz4" => {
-            records.reserve(want);
+            records.reserve_exact(want);
             let mut decoder = lz4::Decoder::new(&data[..]).map_err(|e| format!("lz4: {e}"))?;
             std::io::copy(&mut decoder, records).map_err(|e| format!("lz4: {e}"))?;
         }

@@ -132,7 +132,7 @@ fn compress(
     out.clear();
     match compression {
         Compression::Zstd => {
-            out.reserve(zstd::zstd_safe::compress_bound(records.len()));
+            out.reserve_exact(zstd::zstd_safe::compress_bound(records.len()));
             ZSTD.with_borrow_mut(|context| {
                 let level = level as i32;
                 if context.as_ref().is_none_or(|(l, _)| *l != level) {

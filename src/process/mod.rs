@@ -9,8 +9,9 @@
 //! ```
 //!
 //! Registering, encoding the registered cloud and the scan's own evidence need no other scan:
-//! they run on the thread pool, two scans ahead. The map, the windows and the voxel
-//! cloud then take the scans in order on this thread, so the output does not depend on timing.
+//! they run on the thread pool, up to four scans ahead. The map and the windows then take the
+//! scans in order on this thread, and the voxel cloud takes them in order on a thread of its
+//! own (`voxel_worker`), so the output does not depend on timing.
 
 mod mapper;
 mod pictures;
@@ -145,7 +146,7 @@ struct Pending {
 
 /// Scans registered and observed ahead of the one being finished: enough to keep both cores
 /// busy while the map takes scans in order, few enough to bound memory.
-const IN_FLIGHT: usize = 6;
+const IN_FLIGHT: usize = 4;
 
 /// Emptied per-scan buffers, reused: a fresh multi-megabyte buffer costs a page fault per
 /// 4 KiB.
@@ -195,7 +196,7 @@ fn prepare(
     let observation = mapper::observe(mapper, &points, &sensor);
     let message = pointcloud::xyzi_cloud(&points, world, cloud.stamp);
     bytes.clear();
-    bytes.reserve(points.len() * 16 + 256);
+    bytes.reserve_exact(points.len() * 16 + 256);
     let registered = ros2::cdr::encode_into(&message, &mut bytes).map(|()| bytes);
     Prepared {
         points,
