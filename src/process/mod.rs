@@ -926,6 +926,10 @@ impl Run<'_> {
             .clone()
             .unwrap_or_else(|| WORLD_FRAME.to_string());
         if let Some(at) = self.last_scan.take() {
+            // The voxel thread gathers the rest of its cloud while this one publishes the map.
+            self.voxels
+                .request_points()
+                .map_err(|_| self.voxels_stopped())?;
             if self.map_published_at != self.scans {
                 self.publish_map(&at, &world)?;
             }

@@ -3,7 +3,7 @@
 //! evicted voxels are due to be written. It receives the scans in order, as before, so its
 //! output does not depend on timing.
 
-use std::sync::mpsc::{Receiver, Sender, channel};
+use std::sync::mpsc::{Receiver, SyncSender, channel, sync_channel};
 use std::thread::JoinHandle;
 
 use crate::pointcloud::Point;
@@ -28,9 +28,12 @@ enum Job {
     Rest,
 }
 
+/// Jobs the map may have waiting.
+const QUEUE: usize = 4;
+
 /// A [`VoxelMap`] on its own thread.
 pub(crate) struct VoxelWorker {
-    jobs: Option<Sender<Job>>,
+    jobs: Option<SyncSender<Job>>,
     results: Receiver<Vec<Point>>,
     spent: Receiver<Vec<Point>>,
     thread: Option<JoinHandle<()>>,
@@ -43,7 +46,9 @@ pub(crate) struct Stopped;
 impl VoxelWorker {
     /// Starts a map of `size`-metre voxels.
     pub(crate) fn new(size: f64) -> Self {
-        let (jobs, inbox) = channel::<Job>();
+        // Bounded: a map slower than the scans holds the main thread back instead of queueing
+        // their points without limit (`--map-every` can be large).
+        let (jobs, inbox) = sync_channel::<Job>(QUEUE);
         let (results, outbox) = channel();
         let (spent, returned) = channel();
         let thread = std::thread::Builder::new()
@@ -90,7 +95,8 @@ impl VoxelWorker {
         }
     }
 
-    /// Adds a scan's points within `range` (horizontally) of `(x, y)`; returns at once.
+    /// Adds a scan's points within `range` (horizontally) of `(x, y)`; returns at once unless
+    /// the map is [`QUEUE`] jobs behind.
     pub(crate) fn add_near(
         &self,
         points: Vec<Point>,
@@ -123,9 +129,14 @@ impl VoxelWorker {
         self.results.recv().map_err(|_| Stopped)
     }
 
-    /// [`VoxelMap::points`], once the scans sent before are in.
+    /// Asks for [`VoxelMap::points`] once the scans sent before are in; [`Self::points`]
+    /// collects them, so that this thread can work in between.
+    pub(crate) fn request_points(&self) -> Result<(), Stopped> {
+        self.send(Job::Rest)
+    }
+
+    /// The points asked for by [`Self::request_points`].
     pub(crate) fn points(&self) -> Result<Vec<Point>, Stopped> {
-        self.send(Job::Rest)?;
         self.results.recv().map_err(|_| Stopped)
     }
 
@@ -180,6 +191,7 @@ mod tests {
             "something was evicted"
         );
         assert_eq!(direct, threaded);
+        worker.request_points().unwrap();
         assert_eq!(map.points(), worker.points().unwrap());
     }
 }
