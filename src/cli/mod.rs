@@ -59,8 +59,10 @@ struct LogFlags {
     #[arg(long, value_enum, default_value_t = Compression::Zstd)]
     compression: Compression,
     /// Compression level. Default for zstd: 3 in `convert` (the archive of the raw scans), 1 in
-    /// `process` (its new topics are derived, and level 1 compresses them 2x faster for 10%
-    /// more bytes: see the README's performance section). 0 is the codec's own default.
+    /// `process` (its new topics are derived, and level 1 writes them 1.3x faster for 10% more
+    /// bytes: see the README's performance section). zstd levels 2 and 3 are tuned for point
+    /// clouds (smaller and faster than zstd's own; the files are plain zstd). 0 is the codec's
+    /// own default.
     #[arg(long)]
     compression_level: Option<u32>,
     /// Target uncompressed chunk size in bytes (1 MiB to 64 MiB).
