@@ -207,13 +207,15 @@ impl LogReader {
         while let Some(event) = reader.next_event() {
             match event.map_err(fail)? {
                 IndexedReadEvent::ReadChunkRequest { offset, length } => {
-                    let Some(&k) = by_offset.get(&offset) else {
+                    let Some(index) = by_offset
+                        .get(&offset)
+                        .map(|&k| &self.summary.chunk_indexes[k])
+                    else {
                         return Err(Error::Log {
                             path: self.path.clone(),
                             message: format!("no chunk in the summary at byte offset {offset}"),
                         });
                     };
-                    let index = &self.summary.chunk_indexes[k];
                     let chunk = self.read_chunk(index, &mut raw)?;
                     let unpacking = super::recover::chunk_records_into(
                         chunk.record.get(9..).unwrap_or_default(),
@@ -223,21 +225,14 @@ impl LogReader {
                     let skipped;
                     let records = match unpacking {
                         Ok(()) => {
-                            let (record, message_indexes) =
-                                raw.split_at(index.chunk_length as usize);
-                            visit(LogEvent::Chunk(RawChunk {
-                                index,
-                                record,
-                                message_indexes,
-                            }))?;
+                            visit(LogEvent::Chunk(chunk))?;
                             &unpacked
                         }
                         Err(fault) => {
-                            let message_indexes = &raw[index.chunk_length as usize..];
-                            let lost = message_count(message_indexes);
+                            let lost = message_count(chunk.message_indexes);
                             visit(LogEvent::Damaged(format!(
                                 "chunk at byte offset {} ({lost} messages, log time {:.6} .. \
-                                     {:.6} s): {fault}; its messages are skipped",
+                                 {:.6} s): {fault}; its messages are skipped",
                                 index.chunk_start_offset,
                                 index.message_start_time as f64 / 1e9,
                                 index.message_end_time as f64 / 1e9,
