@@ -26,7 +26,6 @@ fn on<'a>(msgs: &'a [(String, u64, Vec<u8>)], topic: &str) -> Vec<&'a (String, u
 
 /// A generated 30-scan KITTI-size drive, converted and processed once for all tests here.
 struct Drive {
-    _dir: tempfile::TempDir,
     seq: PathBuf,
     converted: PathBuf,
     processed: PathBuf,
@@ -36,13 +35,13 @@ struct Drive {
 fn drive() -> &'static Drive {
     static DRIVE: OnceLock<Drive> = OnceLock::new();
     DRIVE.get_or_init(|| {
-        let dir = tempfile::tempdir().unwrap();
-        let seq = dir.path().join("seq");
+        let dir = fixture_dir("process-drive");
+        let seq = dir.join("seq");
         synth(&seq, 30, 64, 2000);
-        let converted = dir.path().join("in.mcap");
+        let converted = dir.join("in.mcap");
         run_ok(&["convert", s(&seq), "-o", s(&converted), "-q"]);
-        let processed = dir.path().join("out.mcap");
-        let pngs = dir.path().join("pngs");
+        let processed = dir.join("out.mcap");
+        let pngs = dir.join("pngs");
         run_ok(&[
             "process",
             s(&converted),
@@ -53,7 +52,6 @@ fn drive() -> &'static Drive {
             "-q",
         ]);
         Drive {
-            _dir: dir,
             seq,
             converted,
             processed,

@@ -17,7 +17,7 @@ const SCANS: usize = 25;
 
 /// A generated drive, converted and processed once for the tests here.
 struct Drive {
-    dir: tempfile::TempDir,
+    dir: PathBuf,
     converted: PathBuf,
     processed: PathBuf,
     /// The recording `process --rerun save:…` wrote while processing.
@@ -27,13 +27,13 @@ struct Drive {
 fn drive() -> &'static Drive {
     static DRIVE: OnceLock<Drive> = OnceLock::new();
     DRIVE.get_or_init(|| {
-        let dir = tempfile::tempdir().unwrap();
-        let seq = dir.path().join("seq");
+        let dir = fixture_dir("rerun-drive");
+        let seq = dir.join("seq");
         synth(&seq, SCANS, 16, 500);
-        let converted = dir.path().join("in.mcap");
+        let converted = dir.join("in.mcap");
         run_ok(&["convert", s(&seq), "-o", s(&converted), "-q"]);
-        let processed = dir.path().join("out.mcap");
-        let during = dir.path().join("during.rrd");
+        let processed = dir.join("out.mcap");
+        let during = dir.join("during.rrd");
         let target = format!("save:{}", during.display());
         let rerun = ["--rerun", target.as_str()];
         let mut args = vec!["process", s(&converted), "-o", s(&processed), "-q"];
@@ -139,7 +139,7 @@ fn process_logs_the_scene_to_rerun_as_it_maps() {
 #[test]
 fn view_of_a_processed_log_shows_what_process_logged() {
     let d = drive();
-    let rrd = d.dir.path().join("view.rrd");
+    let rrd = d.dir.join("view.rrd");
     let out = run_ok(&["view", s(&d.processed), "--save", s(&rrd)]);
     assert!(out.contains(&format!("logged {SCANS} scans")), "{out}");
     assert!(out.contains(&format!("rerun {}", rrd.display())), "{out}");
@@ -153,7 +153,7 @@ fn view_of_a_processed_log_shows_what_process_logged() {
 #[test]
 fn view_of_a_converted_log_shows_scans_poses_and_the_path_but_no_grids() {
     let d = drive();
-    let rrd = d.dir.path().join("converted.rrd");
+    let rrd = d.dir.join("converted.rrd");
     let out = run_ok(&["view", s(&d.converted), "--save", s(&rrd)]);
     assert!(out.contains("no grids in a converted log"), "{out}");
     let Some(rows) = rows(&rrd) else { return };
@@ -169,7 +169,7 @@ fn view_of_a_converted_log_shows_scans_poses_and_the_path_but_no_grids() {
 #[test]
 fn max_points_decimates_the_display_only() {
     let d = drive();
-    let rrd = d.dir.path().join("decimated.rrd");
+    let rrd = d.dir.join("decimated.rrd");
     let json = run_ok(&[
         "view",
         s(&d.processed),
@@ -193,8 +193,8 @@ fn max_points_decimates_the_display_only() {
 #[test]
 fn a_bad_log_or_target_is_an_error_and_leaves_no_recording() {
     let d = drive();
-    let rrd = d.dir.path().join("never.rrd");
-    let not_mcap = d.dir.path().join("not.mcap");
+    let rrd = d.dir.join("never.rrd");
+    let not_mcap = d.dir.join("not.mcap");
     std::fs::write(&not_mcap, b"hello").unwrap();
     let err = run_err(&["view", s(&not_mcap), "--save", s(&rrd)]);
     assert!(err.contains("not an MCAP file"), "{err}");
@@ -202,7 +202,7 @@ fn a_bad_log_or_target_is_an_error_and_leaves_no_recording() {
         "process",
         s(&d.converted),
         "-o",
-        s(&d.dir.path().join("x.mcap")),
+        s(&d.dir.join("x.mcap")),
         "--rerun",
         "upload:somewhere",
     ]);
@@ -211,7 +211,7 @@ fn a_bad_log_or_target_is_an_error_and_leaves_no_recording() {
         "{err}"
     );
     assert!(!rrd.exists());
-    let leftovers: Vec<_> = std::fs::read_dir(d.dir.path())
+    let leftovers: Vec<_> = std::fs::read_dir(&d.dir)
         .unwrap()
         .filter_map(|e| e.ok())
         .filter(|e| e.file_name().to_string_lossy().starts_with(".never.rrd"))

@@ -10,13 +10,13 @@ use std::sync::OnceLock;
 use common::*;
 
 /// A 12-scan log with a chunk per scan (1 MiB chunks), converted once.
-fn log() -> &'static (tempfile::TempDir, PathBuf) {
-    static LOG: OnceLock<(tempfile::TempDir, PathBuf)> = OnceLock::new();
+fn log() -> &'static (PathBuf, PathBuf) {
+    static LOG: OnceLock<(PathBuf, PathBuf)> = OnceLock::new();
     LOG.get_or_init(|| {
-        let dir = tempfile::tempdir().unwrap();
-        let seq = dir.path().join("seq");
+        let dir = fixture_dir("robust-log");
+        let seq = dir.join("seq");
         synth(&seq, 12, 32, 2000);
-        let log = dir.path().join("log.mcap");
+        let log = dir.join("log.mcap");
         run_ok(&[
             "convert",
             s(&seq),
@@ -66,9 +66,9 @@ fn a_log_cut_short_gives_up_every_complete_message_and_says_where_it_ends() {
         (chunks[6] as usize + 300_000, 5),
         (chunks[9] as usize + 4, 8),
     ] {
-        let cut_log = dir.path().join(format!("cut-{cut}.mcap"));
+        let cut_log = dir.join(format!("cut-{cut}.mcap"));
         std::fs::write(&cut_log, &bytes[..cut]).unwrap();
-        let out = dir.path().join(format!("cut-{cut}-map.mcap"));
+        let out = dir.join(format!("cut-{cut}-map.mcap"));
         let result = run(&["process", s(&cut_log), "-o", s(&out)]);
         let stderr = String::from_utf8_lossy(&result.stderr);
         assert!(result.status.success(), "{stderr}");
@@ -95,10 +95,10 @@ fn a_damaged_chunk_is_skipped_by_offset_and_fatal_with_strict() {
     let chunks = chunk_offsets(log);
     let damaged_at = chunks[4];
     bytes[damaged_at as usize + 5000] ^= 0x5a;
-    let bad = dir.path().join("damaged.mcap");
+    let bad = dir.join("damaged.mcap");
     std::fs::write(&bad, &bytes).unwrap();
 
-    let out = dir.path().join("damaged-map.mcap");
+    let out = dir.join("damaged-map.mcap");
     let result = run(&["process", s(&bad), "-o", s(&out)]);
     let stderr = String::from_utf8_lossy(&result.stderr);
     assert!(result.status.success(), "{stderr}");
@@ -121,7 +121,7 @@ fn a_damaged_chunk_is_skipped_by_offset_and_fatal_with_strict() {
         11
     );
 
-    let strict = dir.path().join("strict-map.mcap");
+    let strict = dir.join("strict-map.mcap");
     let err = run_err(&["process", s(&bad), "-o", s(&strict), "--strict"]);
     assert!(
         err.contains(&format!("chunk at byte offset {damaged_at}")),
@@ -133,7 +133,7 @@ fn a_damaged_chunk_is_skipped_by_offset_and_fatal_with_strict() {
 #[test]
 fn a_killed_process_leaves_nothing_under_the_output_name_and_a_rerun_succeeds() {
     let (dir, log) = log();
-    let out = dir.path().join("killed.mcap");
+    let out = dir.join("killed.mcap");
     let mut child = scanmap()
         .args(["process", s(log), "-o", s(&out), "-q"])
         .spawn()
@@ -141,7 +141,7 @@ fn a_killed_process_leaves_nothing_under_the_output_name_and_a_rerun_succeeds() 
     // Kill it once it has started writing (its temporary file exists).
     let started = std::time::Instant::now();
     let temp_exists = || {
-        std::fs::read_dir(dir.path()).unwrap().any(|e| {
+        std::fs::read_dir(dir).unwrap().any(|e| {
             e.unwrap()
                 .file_name()
                 .to_string_lossy()

@@ -5,6 +5,20 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+/// A fresh, empty folder for a fixture that a test binary builds once and keeps in a static.
+///
+/// A `TempDir` in a static is never dropped, so it would leave its files in `/tmp` after every
+/// run. This folder lives under Cargo's per-target scratch space instead, at a fixed path that
+/// the next run empties first: at most one copy exists, and `cargo clean` removes it.
+pub fn fixture_dir(name: &str) -> PathBuf {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(name);
+    if dir.exists() {
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
 /// The `scanmap` binary under test.
 pub fn scanmap() -> Command {
     Command::new(env!("CARGO_BIN_EXE_scanmap"))
