@@ -170,26 +170,154 @@ impl Ground {
 
     /// The ground height under each cell of `window`, row-major.
     pub fn on_window(&self, window: &GridWindow) -> Vec<f32> {
-        let ratio = self.resolution / window.resolution;
-        let coarse = |c: i64, o: i64| ((c as f64 + 0.5) / ratio).floor() as i64 - o;
-        let columns: Vec<i64> = (0..window.width as i64)
-            .map(|i| coarse(window.origin.0 + i, self.origin.0))
-            .collect();
+        let lookup = self.lookup(window);
         let mut out = Vec::with_capacity(window.len());
-        for j in 0..window.height as i64 {
-            let cj = coarse(window.origin.1 + j, self.origin.1);
-            for &ci in &columns {
-                let inside =
-                    ci >= 0 && cj >= 0 && (ci as usize) < self.width && (cj as usize) < self.height;
-                let z = if inside {
-                    self.z[cj as usize * self.width + ci as usize]
-                } else {
-                    f32::NAN
-                };
-                out.push(if z.is_nan() { self.fallback } else { z });
-            }
+        for j in 0..window.height {
+            out.extend((0..window.width).map(|i| lookup.at(i, j)));
         }
         out
+    }
+
+    /// The ground under the cells of `window`, as the coarse grid and where each of the
+    /// window's columns and rows falls in it: small enough to stay in cache.
+    fn lookup(&self, window: &GridWindow) -> GroundLookup {
+        let ratio = self.resolution / window.resolution;
+        // One column and one row more, of the fallback, for the cells outside.
+        let stride = self.width + 1;
+        let mut filled = vec![self.fallback; stride * (self.height + 1)];
+        for (row, z) in self.z.chunks_exact(self.width).enumerate() {
+            for (cell, &z) in filled[row * stride..].iter_mut().zip(z) {
+                if !z.is_nan() {
+                    *cell = z;
+                }
+            }
+        }
+        let coarse = |c: i64, o: i64, n: usize| {
+            let k = ((c as f64 + 0.5) / ratio).floor() as i64 - o;
+            if k >= 0 && (k as usize) < n {
+                k as usize
+            } else {
+                n
+            }
+        };
+        GroundLookup {
+            filled,
+            columns: (0..window.width as i64)
+                .map(|i| coarse(window.origin.0 + i, self.origin.0, self.width) as u32)
+                .collect(),
+            rows: (0..window.height as i64)
+                .map(|j| (coarse(window.origin.1 + j, self.origin.1, self.height) * stride) as u32)
+                .collect(),
+        }
+    }
+}
+
+/// [`Ground`] on a window's cells, by column and row.
+struct GroundLookup {
+    filled: Vec<f32>,
+    columns: Vec<u32>,
+    /// Offset of each row's coarse row in `filled`.
+    rows: Vec<u32>,
+}
+
+impl GroundLookup {
+    /// The ground under window cell `(i, j)`.
+    #[inline]
+    fn at(&self, i: usize, j: usize) -> f32 {
+        self.filled[(self.rows[j] + self.columns[i]) as usize]
+    }
+}
+
+/// Bounds of the ground seen by rays from the sensor, per direction: for each of [`SECTORS`]
+/// wedges around the sensor, the lowest and highest ground of every window cell that reaches
+/// into it. A ray lies in one wedge from the sensor to its end, so every cell it crosses is
+/// bounded by its wedge's ground, usually much more tightly than by the window's.
+struct SectorGround {
+    lo: Vec<f32>,
+    hi: Vec<f32>,
+}
+
+/// Wedges around the sensor: about 0.35° each, a quarter of a 0.2 m cell at 40 m.
+const SECTORS: usize = 1024;
+
+/// A pseudo-angle of `(x, y)` in `0..4`, rising with the angle from the +x axis: cheaper than
+/// `atan2` and as good for ordering directions.
+fn diamond(x: f64, y: f64) -> f64 {
+    if y >= 0.0 {
+        if x >= 0.0 {
+            y / (x + y)
+        } else {
+            1.0 - x / (y - x)
+        }
+    } else if x < 0.0 {
+        2.0 - y / (-x - y)
+    } else {
+        3.0 + x / (x - y)
+    }
+}
+
+/// The wedge a direction points into.
+fn sector_of(x: f64, y: f64) -> usize {
+    if x == 0.0 && y == 0.0 {
+        return 0;
+    }
+    ((diamond(x, y) * (SECTORS as f64 / 4.0)) as usize).min(SECTORS - 1)
+}
+
+impl SectorGround {
+    /// From `ground` as `window`'s cells see it, for rays from `(su, sv)` (window cell units).
+    fn new(ground: &Ground, window: &GridWindow, su: f64, sv: f64) -> SectorGround {
+        let mut lo = vec![ground.fallback; SECTORS];
+        let mut hi = vec![ground.fallback; SECTORS];
+        // A window cell takes the ground of the coarse cell its centre is in, so each coarse
+        // cell's footprint is grown by a window cell on every side to cover the cells that
+        // take its ground.
+        let ratio = ground.resolution / window.resolution;
+        for cj in 0..ground.height {
+            for ci in 0..ground.width {
+                let z = ground.z[cj * ground.width + ci];
+                if z.is_nan() {
+                    continue; // the fallback, already everywhere
+                }
+                let u0 = (ground.origin.0 + ci as i64) as f64 * ratio - window.origin.0 as f64;
+                let v0 = (ground.origin.1 + cj as i64) as f64 * ratio - window.origin.1 as f64;
+                let (x0, x1) = (u0 - 1.0 - su, u0 + ratio + 1.0 - su);
+                let (y0, y1) = (v0 - 1.0 - sv, v0 + ratio + 1.0 - sv);
+                let (w, h) = (window.width as f64, window.height as f64);
+                if x1 < -su || x0 > w - su || y1 < -sv || y0 > h - sv {
+                    continue; // no window cell takes this ground
+                }
+                let mut update = |range: std::ops::Range<usize>| {
+                    for k in range {
+                        lo[k] = lo[k].min(z);
+                        hi[k] = hi[k].max(z);
+                    }
+                };
+                if x0 <= 0.0 && x1 >= 0.0 && y0 <= 0.0 && y1 >= 0.0 {
+                    update(0..SECTORS); // around the sensor: every direction
+                    continue;
+                }
+                let corners =
+                    [(x0, y0), (x1, y0), (x0, y1), (x1, y1)].map(|(x, y)| sector_of(x, y));
+                let (a, b) = (
+                    *corners.iter().min().unwrap(),
+                    *corners.iter().max().unwrap(),
+                );
+                if b - a <= SECTORS / 2 {
+                    update(a..b + 1);
+                } else {
+                    // Across the wedges' seam (the +x axis): from the highest corner round to
+                    // the lowest.
+                    let (c, d) = (
+                        *corners.iter().filter(|&&k| k < SECTORS / 2).max().unwrap(),
+                        *corners.iter().filter(|&&k| k >= SECTORS / 2).min().unwrap(),
+                    );
+                    update(0..c + 1);
+                    update(d..SECTORS);
+                }
+            }
+        }
+        SectorGround { lo, hi }
     }
 }
 
@@ -241,7 +369,8 @@ struct Segment {
 }
 
 /// Marks [`MISS`] in each cell the rays cross between parameters `t0` and `t1` (excluding their
-/// end cell) where the height of one of them above that cell's ground is within `band`.
+/// end cell) where, at the middle of the cell's crossing, the height of one of them above that
+/// cell's ground is within `band`.
 ///
 /// A grid walk (Amanatides & Woo) written without data-dependent branches in its loop: which
 /// axis steps next is a coin toss for a diagonal ray, so the step is selected, not branched on.
@@ -284,7 +413,18 @@ fn clear_along(
     let (mut ni, mut t_i, dt_i, step_i) = axis(i, ie, ray.su, du, 1);
     let (mut nj, mut t_j, dt_j, step_j) = axis(j, je, ray.sv, dv, w);
     let mut k = j * w + i;
-    let mut t_enter = t0;
+    // Where the ray enters the first cell, which may be before `t0`: each cell is judged at
+    // the middle of its whole crossing, wherever the walk starts.
+    let behind = |c: i64, o: f64, d: f64| {
+        if d > 0.0 {
+            (c as f64 - o) / d
+        } else if d < 0.0 {
+            ((c + 1) as f64 - o) / d
+        } else {
+            f64::NEG_INFINITY
+        }
+    };
+    let mut t_enter = behind(i, ray.su, du).max(behind(j, ray.sv, dv)).max(0.0);
     for _ in 0..ni + nj {
         if t_enter >= t1 {
             return;
@@ -325,6 +465,88 @@ enum End {
     Obstacle = 2,
 }
 
+/// The end cells of one scan's rays: per cell of the window, the height steps its rays end at
+/// (a bit mask over the 64 steps around the sensor's height, the rare others in `far`) and the
+/// kinds of end (a bit per [`End`]).
+#[derive(Debug, Default)]
+struct EndCells {
+    /// Height step of bit 0.
+    base: i64,
+    masks: Vec<u64>,
+    kinds: Vec<u8>,
+    /// Cells with a ray, in first-seen order.
+    touched: Vec<u32>,
+    /// (cell, height step) of the ends outside the masks' steps.
+    far: Vec<(u32, i64)>,
+}
+
+thread_local! {
+    /// Kept per thread: the table spans the window, and a scan touches a small part of it.
+    static END_CELLS: std::cell::RefCell<EndCells> = std::cell::RefCell::default();
+}
+
+impl EndCells {
+    /// Clears the cells the last scan touched, for a window of `len` cells and masks centred on
+    /// height step `centre`.
+    fn reset(&mut self, len: usize, centre: i64) {
+        if self.masks.len() != len {
+            self.masks = vec![0; len];
+            self.kinds = vec![0; len];
+        } else {
+            for &index in &self.touched {
+                self.masks[index as usize] = 0;
+                self.kinds[index as usize] = 0;
+            }
+        }
+        self.touched.clear();
+        self.far.clear();
+        self.base = centre - 32;
+    }
+
+    fn add(&mut self, index: usize, zq: i64, end: End) {
+        if self.kinds[index] == 0 {
+            self.touched.push(index as u32);
+        }
+        self.kinds[index] |= 1 << end as u8;
+        let bit = zq - self.base;
+        if (0..64).contains(&bit) {
+            self.masks[index] |= 1 << bit;
+        } else {
+            self.far.push((index as u32, zq));
+        }
+    }
+
+    /// Calls `f(cell, heights, kinds)` for each touched cell in index order, with its distinct
+    /// end height steps in ascending order.
+    fn for_each_cell(&mut self, mut f: impl FnMut(usize, &mut dyn Iterator<Item = i64>, u8)) {
+        self.touched.sort_unstable();
+        self.far.sort_unstable();
+        self.far.dedup();
+        let mut far = self.far.as_slice();
+        for &index in &self.touched {
+            let split = far.partition_point(|&(i, _)| i <= index);
+            let (own, rest) = far.split_at(split);
+            far = rest;
+            let (mask, base) = (self.masks[index as usize], self.base);
+            let low = own.iter().map(|&(_, zq)| zq).take_while(|&zq| zq < base);
+            let mut left = mask;
+            let bits = std::iter::from_fn(move || {
+                (left != 0).then(|| {
+                    let b = left.trailing_zeros() as i64;
+                    left &= left - 1;
+                    base + b
+                })
+            });
+            let high = own.iter().map(|&(_, zq)| zq).skip_while(|&zq| zq < base);
+            f(
+                index as usize,
+                &mut low.chain(bits).chain(high),
+                self.kinds[index as usize],
+            );
+        }
+    }
+}
+
 /// The evidence of one scan of world-frame `points` taken from `sensor`, on `window`.
 pub fn scan_evidence(
     points: &[Point],
@@ -344,49 +566,76 @@ pub fn scan_evidence(
     let clear_max = params.clear_max_height.min(params.obstacle_max_height) as f32;
 
     let ground_cells = ground.on_window(window);
-    let (g_lo, g_hi) = ground_cells
-        .iter()
-        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &g| {
-            (lo.min(g), hi.max(g))
-        });
-
-    // Deduplicate: one ray per (end cell, height step, end kind). Neighbours in a scan often
-    // share their key, so repeats are dropped before the sort.
-    let mut rays: Vec<u64> = Vec::with_capacity(points.len() / 2);
+    let ground_at = ground.lookup(window);
+    // Deduplicate: per end cell, the set of end height steps and the kinds of end, in a table
+    // over the window that each scan leaves clean for the next.
     let (max_r2, inv_step) = (max_range * max_range, 1.0 / params.height_step);
-    let keys = points.iter().filter_map(|p| {
-        let (dx, dy) = (p[0] as f64 - sensor.x, p[1] as f64 - sensor.y);
-        let r2 = dx * dx + dy * dy;
-        let (x, y, z, truncated) = if r2 > max_r2 {
-            let f = max_range / r2.sqrt();
-            let z = sensor.z + (p[2] as f64 - sensor.z) * f;
-            (sensor.x + dx * f, sensor.y + dy * f, z, true)
-        } else {
-            (p[0] as f64, p[1] as f64, p[2] as f64, false)
-        };
-        let index = window.index(cell_of(x, y, res))?;
-        let end = if truncated {
-            End::Nothing
-        } else {
-            let above = p[2] - ground_cells[index];
-            if above < h_min {
-                End::Ground
-            } else if above <= h_max {
-                End::Obstacle
+    let step = params.height_step as f32;
+    let (walks, end_marks) = END_CELLS.with_borrow_mut(|ends| {
+        ends.reset(window.len(), (sensor.z * inv_step).round() as i64);
+        for p in points {
+            let (dx, dy) = (p[0] as f64 - sensor.x, p[1] as f64 - sensor.y);
+            let r2 = dx * dx + dy * dy;
+            let (x, y, z, truncated) = if r2 > max_r2 {
+                let f = max_range / r2.sqrt();
+                let z = sensor.z + (p[2] as f64 - sensor.z) * f;
+                (sensor.x + dx * f, sensor.y + dy * f, z, true)
             } else {
-                End::Nothing
+                (p[0] as f64, p[1] as f64, p[2] as f64, false)
+            };
+            let (ci, cj) = cell_of(x, y, res);
+            let (i, j) = (ci - window.origin.0, cj - window.origin.1);
+            if i < 0 || j < 0 || i as usize >= window.width || j as usize >= window.height {
+                continue;
             }
-        };
-        let zq = ((z * inv_step).round() as i64).clamp(-(1 << 20), 1 << 20) + (1 << 20);
-        Some((index as u64) << 24 | (zq as u64) << 2 | end as u64)
-    });
-    for key in keys {
-        if rays.last() != Some(&key) {
-            rays.push(key);
+            let (i, j) = (i as usize, j as usize);
+            let index = j * window.width + i;
+            let end = if truncated {
+                End::Nothing
+            } else {
+                let above = p[2] - ground_at.at(i, j);
+                if above < h_min {
+                    End::Ground
+                } else if above <= h_max {
+                    End::Obstacle
+                } else {
+                    End::Nothing
+                }
+            };
+            let zq = ((z * inv_step).round() as i64).clamp(-(1 << 20), 1 << 20);
+            ends.add(index, zq, end);
         }
-    }
-    radsort::sort(&mut rays);
-    rays.dedup();
+        // Rays into the same end cell walk the same cells; one walk serves each run of their
+        // end heights with no gap wider than the band (so that, at any point of the walk, the
+        // run's heights there leave no gap the band could fall into unseen).
+        let mut walks: Vec<(usize, f32, f32)> = Vec::with_capacity(ends.touched.len());
+        // Taken out of the table now: while this thread waits for the walks below, it may
+        // run another scan's evidence, which reuses the table.
+        let mut end_marks: Vec<(u32, u8)> = Vec::new();
+        ends.for_each_cell(|index, heights, kinds| {
+            if kinds & (1 << End::Obstacle as u8) != 0 {
+                end_marks.push((index as u32, HIT));
+            } else if kinds & (1 << End::Ground as u8) != 0 {
+                end_marks.push((index as u32, MISS));
+            }
+            let mut run: Option<(f32, f32)> = None;
+            for zq in heights {
+                let z = zq as f32 * step;
+                run = match run {
+                    Some((lo, hi)) if z - hi <= clear_max - h_min => Some((lo, z)),
+                    Some((lo, hi)) => {
+                        walks.push((index, lo, hi));
+                        Some((z, z))
+                    }
+                    None => Some((z, z)),
+                };
+            }
+            if let Some((lo, hi)) = run {
+                walks.push((index, lo, hi));
+            }
+        });
+        (walks, end_marks)
+    });
 
     let (su, sv) = (
         sensor.x / res - window.origin.0 as f64,
@@ -394,19 +643,7 @@ pub fn scan_evidence(
     );
     let sz = sensor.z as f32;
     let band = (h_min, clear_max);
-    // Rays into the same end cell walk the same cells; one walk serves each run of their end
-    // heights with no gap wider than the band (so that, at any point of the walk, the run's
-    // heights there leave no gap the band could fall into unseen).
-    let step = params.height_step as f32;
-    let z_of = |ray: u64| (((ray >> 2) & ((1 << 22) - 1)) as i64 - (1 << 20)) as f32 * step;
-    let mut walks: Vec<(usize, f32, f32)> = Vec::with_capacity(rays.len());
-    for &ray in &rays {
-        let (index, z) = ((ray >> 24) as usize, z_of(ray));
-        match walks.last_mut() {
-            Some((i, _, hi)) if *i == index && z - *hi <= band.1 - band.0 => *hi = z,
-            _ => walks.push((index, z, z)),
-        }
-    }
+    let sectors = SectorGround::new(&ground, window, su, sv);
     let chunk = walks
         .len()
         .div_ceil(rayon::current_num_threads().max(1))
@@ -421,10 +658,11 @@ pub fn scan_evidence(
                     (end_cell.0 - window.origin.0) as f64 + 0.5,
                     (end_cell.1 - window.origin.1) as f64 + 0.5,
                 );
-                // Only the stretch where a ray can be in the clearing band anywhere in the
-                // window is walked; each cell then checks its own ground.
-                let band_anywhere = (g_lo + h_min, g_hi + clear_max);
-                let Some((t0, t1)) = walk_stretch(sz, z_lo, z_hi, band_anywhere) else {
+                // Only the stretch where a ray can be in the clearing band over the ground of
+                // its wedge is walked; each cell then checks its own ground.
+                let sector = sector_of(eu - su, ev - sv);
+                let band_here = (sectors.lo[sector] + h_min, sectors.hi[sector] + clear_max);
+                let Some((t0, t1)) = walk_stretch(sz, z_lo, z_hi, band_here) else {
                     continue;
                 };
                 let ray = Segment {
@@ -464,13 +702,8 @@ pub fn scan_evidence(
     };
 
     // End cells: ground returns are misses, obstacle returns hits, and hits win.
-    for &ray in &rays {
-        let index = (ray >> 24) as usize;
-        match ray & 3 {
-            1 if marks[index] != HIT => marks[index] = MISS,
-            2 => marks[index] = HIT,
-            _ => {}
-        }
+    for (index, mark) in end_marks {
+        marks[index as usize] = mark;
     }
     ScanEvidence {
         window: *window,
@@ -588,6 +821,129 @@ mod tests {
             compared += one_by_one.iter().filter(|&&m| m == MISS).count();
         }
         assert!(compared > 1000, "the rays cleared cells: {compared}");
+    }
+
+    #[test]
+    fn end_cells_list_each_cells_distinct_heights_in_order_near_and_far_from_the_sensor() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mut ends = EndCells::default();
+        for round in 0..3 {
+            // Heights around step 7 (the sensor's), most within the mask's 64 steps.
+            ends.reset(50, 7);
+            let mut truth = std::collections::BTreeMap::<usize, (Vec<i64>, u8)>::new();
+            for _ in 0..400 {
+                let cell = rng.random_range(0..50);
+                let zq = rng.random_range(-60..80) + round;
+                let end = [End::Nothing, End::Ground, End::Obstacle][rng.random_range(0..3)];
+                ends.add(cell, zq, end);
+                let entry = truth.entry(cell).or_default();
+                entry.0.push(zq);
+                entry.1 |= 1 << end as u8;
+            }
+            let mut seen = Vec::new();
+            ends.for_each_cell(|cell, heights, kinds| {
+                seen.push((cell, (heights.collect::<Vec<_>>(), kinds)));
+            });
+            let truth: Vec<_> = truth
+                .into_iter()
+                .map(|(cell, (mut zs, kinds))| {
+                    zs.sort_unstable();
+                    zs.dedup();
+                    (cell, (zs, kinds))
+                })
+                .collect();
+            assert!(truth.iter().any(|(_, (zs, _))| zs[0] < 7 - 32));
+            assert!(
+                truth
+                    .iter()
+                    .any(|(_, (zs, _))| *zs.last().unwrap() >= 7 + 32)
+            );
+            assert_eq!(seen, truth, "round {round}");
+        }
+    }
+
+    #[test]
+    fn walks_trimmed_to_their_wedges_ground_clear_what_walks_over_the_whole_window_clear() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        // Window cells of 0.2 m (5 to a ground cell) and of 0.3 m (straddling ground cells).
+        for resolution in [0.2, 0.3] {
+            let window = GridWindow::spanning((-150, -140), (149, 139), resolution);
+            let origin = cell_of(-150.0 * resolution, -140.0 * resolution, 1.0);
+            let (width, height) = (
+                (300.0 * resolution).ceil() as usize + 2,
+                (280.0 * resolution).ceil() as usize + 2,
+            );
+            // Flat ground with a few raised blocks, as buildings make it, and holes (the
+            // fallback).
+            let z = (0..width * height)
+                .map(|_| match rng.random_range(0..40) {
+                    0 => f32::NAN,
+                    1..=3 => rng.random_range(1.0..4.0),
+                    _ => rng.random_range(-0.1..0.1),
+                })
+                .collect();
+            let ground = Ground {
+                resolution: 1.0,
+                origin,
+                width,
+                height,
+                z,
+                fallback: 0.05,
+            };
+            let cells = ground.on_window(&window);
+            let (g_lo, g_hi) = cells
+                .iter()
+                .fold((f32::INFINITY, f32::NEG_INFINITY), |a, &g| {
+                    (a.0.min(g), a.1.max(g))
+                });
+            let band = (0.3f32, 1.0f32);
+            let (su, sv, sz) = (151.3, 137.9, 1.73f32);
+            let sectors = SectorGround::new(&ground, &window, su, sv);
+            let (mut whole, mut trimmed) = (vec![0u8; window.len()], vec![0u8; window.len()]);
+            for _ in 0..3000 {
+                let (eu, ev) = (
+                    rng.random_range(0..300) as f64 + 0.5,
+                    rng.random_range(0..280) as f64 + 0.5,
+                );
+                let z_lo = rng.random_range(-0.5f32..3.0);
+                let z_hi = z_lo + rng.random_range(0.0..0.7);
+                let ray = Segment {
+                    su,
+                    sv,
+                    eu,
+                    ev,
+                    z0: sz,
+                    dz_lo: z_lo - sz,
+                    dz_hi: z_hi - sz,
+                };
+                let k = sector_of(eu - su, ev - sv);
+                let bands = [
+                    ((g_lo + band.0, g_hi + band.1), &mut whole),
+                    (
+                        (sectors.lo[k] + band.0, sectors.hi[k] + band.1),
+                        &mut trimmed,
+                    ),
+                ];
+                for (anywhere, marks) in bands {
+                    if let Some((t0, t1)) = walk_stretch(sz, z_lo, z_hi, anywhere) {
+                        let (t0, t1) = (t0 as f64, t1 as f64);
+                        clear_along(&ray, t0, t1, &band, &cells, &window, marks);
+                    }
+                }
+            }
+            let cleared = whole.iter().filter(|&&m| m == MISS).count();
+            let differ = (0..window.len())
+                .filter(|&k| whole[k] != trimmed[k])
+                .count();
+            assert!(cleared > 5000, "{cleared}");
+            // Only where a walk's first cell is found by rounding a point on a cell's edge.
+            assert!(
+                differ * 10_000 <= cleared,
+                "{differ} of {cleared} at {resolution} m"
+            );
+        }
     }
 
     #[test]
