@@ -111,6 +111,9 @@ struct OpenChunk {
 struct SealedChunk {
     header: records::ChunkHeader,
     data: Vec<u8>,
+    /// The CRC of `data`, for the data section's: computed with the chunk, off the thread
+    /// that writes.
+    data_crc: crc32fast::Hasher,
     indexes: BTreeMap<u16, Vec<MessageIndexEntry>>,
     spare: Vec<u8>,
 }
@@ -178,21 +181,35 @@ fn seal(
     level: u32,
     out: Vec<u8>,
 ) -> std::io::Result<SealedChunk> {
-    let data = compress(&chunk.records, compression, level, out)?;
+    let mut records_crc = crc32fast::Hasher::new();
+    records_crc.update(&chunk.records);
+    // Uncompressed, the records are the data as they are: no copy, and no second CRC.
+    let (data, data_crc, mut spare) = match compression {
+        Compression::None => (chunk.records, records_crc.clone(), out),
+        _ => {
+            let data = compress(&chunk.records, compression, level, out)?;
+            let mut crc = crc32fast::Hasher::new();
+            crc.update(&data);
+            (data, crc, chunk.records)
+        }
+    };
     let (start, end) = chunk.bounds.unwrap_or((0, 0));
     let header = records::ChunkHeader {
         message_start_time: start,
         message_end_time: end,
-        uncompressed_size: chunk.records.len() as u64,
-        uncompressed_crc: crc32fast::hash(&chunk.records),
+        uncompressed_size: match compression {
+            Compression::None => data.len() as u64,
+            _ => spare.len() as u64,
+        },
+        uncompressed_crc: records_crc.finalize(),
         compression: compression.record_name().into(),
         compressed_size: data.len() as u64,
     };
-    let mut spare = chunk.records;
     spare.clear();
     Ok(SealedChunk {
         header,
         data,
+        data_crc,
         indexes: chunk.indexes,
         spare,
     })
@@ -209,6 +226,14 @@ impl Sink {
     fn write(&mut self, bytes: &[u8]) -> std::io::Result<()> {
         self.out.write_all(bytes)?;
         self.crc.update(bytes);
+        self.position += bytes.len() as u64;
+        Ok(())
+    }
+
+    /// Writes `bytes`, whose CRC is `crc` (a chunk's, computed where it was compressed).
+    fn write_hashed(&mut self, bytes: &[u8], crc: &crc32fast::Hasher) -> std::io::Result<()> {
+        self.out.write_all(bytes)?;
+        self.crc.combine(crc);
         self.position += bytes.len() as u64;
         Ok(())
     }
@@ -563,7 +588,7 @@ impl LogWriter {
         head.extend_from_slice(&((header.len() + sealed.data.len()) as u64).to_le_bytes());
         head.extend_from_slice(&header);
         self.sink.write(&head)?;
-        self.sink.write(&sealed.data)?;
+        self.sink.write_hashed(&sealed.data, &sealed.data_crc)?;
         let chunk_length = self.sink.position - chunk_start;
         self.recycle(sealed.data);
         self.recycle(sealed.spare);
