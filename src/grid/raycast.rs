@@ -503,6 +503,7 @@ impl EndCells {
         self.base = centre - 32;
     }
 
+    #[inline]
     fn add(&mut self, index: usize, zq: i64, end: End) {
         if self.kinds[index] == 0 {
             self.touched.push(index as u32);
