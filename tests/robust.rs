@@ -310,3 +310,42 @@ mod cases {
         assert!(err.contains(target), "{err}");
     }
 }
+
+#[test]
+fn reading_ahead_gives_the_same_events_as_reading_in_turn_damage_and_all() {
+    use scanmap::mcap_io::{LogEvent, LogReader};
+    let (dir, log) = log();
+    let mut bytes = std::fs::read(log).unwrap();
+    let chunks = chunk_offsets(log);
+    bytes[chunks[7] as usize + 5000] ^= 0x5a;
+    let bad = dir.join("damaged-read-ahead.mcap");
+    std::fs::write(&bad, &bytes).unwrap();
+    let reader = LogReader::open(&bad).unwrap();
+    let events = |ahead: bool| {
+        let mut seen = Vec::new();
+        let mut record = |event: LogEvent<'_>| {
+            seen.push(match event {
+                LogEvent::Chunk(chunk) => format!("chunk {}", chunk.index.chunk_start_offset),
+                LogEvent::Damaged(fault) => format!("damaged {fault}"),
+                LogEvent::Message(m) => format!(
+                    "{} {} {} {}",
+                    m.channel.topic,
+                    m.log_time,
+                    m.data.len(),
+                    crc32fast::hash(m.data)
+                ),
+            });
+            Ok(())
+        };
+        if ahead {
+            reader.for_each_read_ahead(&mut record).unwrap();
+        } else {
+            reader.for_each(&mut record).unwrap();
+        }
+        seen
+    };
+    let (in_turn, ahead) = (events(false), events(true));
+    assert_eq!(in_turn.iter().filter(|e| e.starts_with("damaged")).count(), 1);
+    assert!(in_turn.len() > 40, "{}", in_turn.len());
+    assert_eq!(in_turn, ahead);
+}

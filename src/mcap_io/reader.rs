@@ -53,6 +53,92 @@ pub struct RawChunk<'a> {
     pub message_indexes: &'a [u8],
 }
 
+/// Threads reading and decompressing chunks ahead of the reader, taking turns.
+const READERS: usize = 2;
+
+/// A chunk as fetched: its index in the summary, its bytes as stored (the record and its
+/// message indexes), and its records decompressed, or what is wrong with them.
+struct Fetched {
+    index: usize,
+    raw: Vec<u8>,
+    unpacked: Vec<u8>,
+    records: std::result::Result<(), String>,
+}
+
+impl Default for Fetched {
+    fn default() -> Self {
+        Fetched {
+            index: 0,
+            raw: Vec::new(),
+            unpacked: Vec::new(),
+            records: Ok(()),
+        }
+    }
+}
+
+/// Where [`LogReader::for_each`] gets its chunks: read here when asked for, into buffers
+/// kept from chunk to chunk, or from a thread reading ahead.
+enum Chunks {
+    Here(Box<(Fetched, super::recover::Unpacker)>),
+    Ahead(ReadAhead),
+}
+
+impl Chunks {
+    /// Chunk `k` of the summary.
+    fn take(&mut self, reader: &LogReader, k: usize) -> Result<Fetched> {
+        match self {
+            Chunks::Here(here) => {
+                let (f, unpacker) = &mut **here;
+                let mut f = std::mem::take(f);
+                reader.fetch(k, &mut f, unpacker)?;
+                Ok(f)
+            }
+            Chunks::Ahead(ahead) => ahead.take(k),
+        }
+    }
+
+    /// Hands a chunk's buffers back for the next one.
+    fn recycle(&mut self, f: Fetched) {
+        match self {
+            Chunks::Here(here) => here.0 = f,
+            Chunks::Ahead(ahead) => {
+                let _ = ahead.recycle.send(f);
+            }
+        }
+    }
+}
+
+/// The reading side of [`LogReader::read_ahead`].
+struct ReadAhead {
+    fetched: std::sync::mpsc::Receiver<Result<Fetched>>,
+    recycle: std::sync::mpsc::Sender<Fetched>,
+    /// Chunks that arrived before they were asked for.
+    early: HashMap<usize, Fetched>,
+    path: PathBuf,
+}
+
+impl ReadAhead {
+    /// The chunk with summary index `k`.
+    fn take(&mut self, k: usize) -> Result<Fetched> {
+        if let Some(f) = self.early.remove(&k) {
+            return Ok(f);
+        }
+        loop {
+            let Ok(f) = self.fetched.recv() else {
+                return Err(Error::Log {
+                    path: self.path.clone(),
+                    message: format!("chunk {k} of the summary was asked for twice"),
+                });
+            };
+            let f = f?;
+            if f.index == k {
+                return Ok(f);
+            }
+            self.early.insert(f.index, f);
+        }
+    }
+}
+
 /// Largest chunk (compressed or not) or record a log may hold; a bigger one is taken for a
 /// corrupt length rather than allocated.
 pub const MAX_RECORD_BYTES: usize = 1 << 30;
@@ -177,7 +263,22 @@ impl LogReader {
 
     /// Calls `visit` with every message in log-time order, and with each chunk as it is first
     /// read (before its messages).
-    pub fn for_each(&self, mut visit: impl FnMut(LogEvent<'_>) -> Result<()>) -> Result<()> {
+    pub fn for_each(&self, visit: impl FnMut(LogEvent<'_>) -> Result<()>) -> Result<()> {
+        self.for_each_reading(false, visit)
+    }
+
+    /// [`for_each`](Self::for_each), with the next chunk read and decompressed on a thread of
+    /// its own while `visit` takes this one: for readers that leave a core idle (`view`), at
+    /// the cost of a second chunk in memory.
+    pub fn for_each_read_ahead(&self, visit: impl FnMut(LogEvent<'_>) -> Result<()>) -> Result<()> {
+        self.for_each_reading(true, visit)
+    }
+
+    fn for_each_reading(
+        &self,
+        read_ahead: bool,
+        mut visit: impl FnMut(LogEvent<'_>) -> Result<()>,
+    ) -> Result<()> {
         if self.recovered.is_some() {
             return self.for_each_scanned(|m| visit(LogEvent::Message(m)));
         }
@@ -201,83 +302,140 @@ impl LogReader {
             .filter_map(|(k, c)| Some((c.compressed_data_offset().ok()?, k)))
             .collect();
         let mut reader = IndexedReader::new_with_options(&plain, options).map_err(fail)?;
-        // Kept from chunk to chunk: the chunk as stored, its records, the decompressor.
-        let (mut raw, mut unpacked) = (Vec::new(), Vec::new());
-        let mut unpacker = super::recover::Unpacker::default();
-        while let Some(event) = reader.next_event() {
-            match event.map_err(fail)? {
-                IndexedReadEvent::ReadChunkRequest { offset, length } => {
-                    let Some(index) = by_offset
-                        .get(&offset)
-                        .map(|&k| &self.summary.chunk_indexes[k])
-                    else {
-                        return Err(Error::Log {
-                            path: self.path.clone(),
-                            message: format!("no chunk in the summary at byte offset {offset}"),
-                        });
-                    };
-                    let chunk = self.read_chunk(index, &mut raw)?;
-                    let unpacking = super::recover::chunk_records_into(
-                        chunk.record.get(9..).unwrap_or_default(),
-                        &mut unpacker,
-                        &mut unpacked,
-                    );
-                    let skipped;
-                    let records = match unpacking {
-                        Ok(()) => {
-                            visit(LogEvent::Chunk(chunk))?;
-                            &unpacked
-                        }
-                        Err(fault) => {
-                            let lost = message_count(chunk.message_indexes);
-                            visit(LogEvent::Damaged(format!(
-                                "chunk at byte offset {} ({lost} messages, log time {:.6} .. \
-                                 {:.6} s): {fault}; its messages are skipped",
-                                index.chunk_start_offset,
-                                index.message_start_time as f64 / 1e9,
-                                index.message_end_time as f64 / 1e9,
-                            )))?;
-                            skipped = skipped_records(length);
-                            &skipped
-                        }
-                    };
-                    if records.len() != length {
-                        return Err(Error::Log {
-                            path: self.path.clone(),
-                            message: format!(
-                                "chunk at byte offset {}: {} bytes of records, not {length}",
-                                index.chunk_start_offset,
-                                records.len()
-                            ),
-                        });
-                    }
-                    reader
-                        .insert_chunk_record_data(offset, records)
-                        .map_err(fail)?;
-                }
-                IndexedReadEvent::Message { header, data } => {
-                    let channel =
-                        self.summary
-                            .channels
-                            .get(&header.channel_id)
-                            .ok_or_else(|| Error::Log {
+        std::thread::scope(|scope| {
+            let mut chunks = if read_ahead {
+                Chunks::Ahead(self.read_ahead(scope))
+            } else {
+                Chunks::Here(Box::default())
+            };
+            while let Some(event) = reader.next_event() {
+                match event.map_err(fail)? {
+                    IndexedReadEvent::ReadChunkRequest { offset, length } => {
+                        let Some(&k) = by_offset.get(&offset) else {
+                            return Err(Error::Log {
+                                path: self.path.clone(),
+                                message: format!("no chunk in the summary at byte offset {offset}"),
+                            });
+                        };
+                        let index = &self.summary.chunk_indexes[k];
+                        let fetched = chunks.take(self, k)?;
+                        let (record, message_indexes) =
+                            fetched.raw.split_at(index.chunk_length as usize);
+                        let skipped;
+                        let records = match &fetched.records {
+                            Ok(()) => {
+                                visit(LogEvent::Chunk(RawChunk {
+                                    index,
+                                    record,
+                                    message_indexes,
+                                }))?;
+                                &fetched.unpacked
+                            }
+                            Err(fault) => {
+                                let lost = message_count(message_indexes);
+                                visit(LogEvent::Damaged(format!(
+                                    "chunk at byte offset {} ({lost} messages, log time {:.6} .. \
+                                     {:.6} s): {fault}; its messages are skipped",
+                                    index.chunk_start_offset,
+                                    index.message_start_time as f64 / 1e9,
+                                    index.message_end_time as f64 / 1e9,
+                                )))?;
+                                skipped = skipped_records(length);
+                                &skipped
+                            }
+                        };
+                        if records.len() != length {
+                            return Err(Error::Log {
                                 path: self.path.clone(),
                                 message: format!(
-                                    "message at log time {} names unknown channel {}",
-                                    header.log_time, header.channel_id
+                                    "chunk at byte offset {}: {} bytes of records, not {length}",
+                                    index.chunk_start_offset,
+                                    records.len()
                                 ),
-                            })?;
-                    visit(LogEvent::Message(InputMessage {
-                        channel,
-                        sequence: header.sequence,
-                        log_time: header.log_time,
-                        publish_time: header.publish_time,
-                        data,
-                    }))?;
+                            });
+                        }
+                        reader
+                            .insert_chunk_record_data(offset, records)
+                            .map_err(fail)?;
+                        chunks.recycle(fetched);
+                    }
+                    IndexedReadEvent::Message { header, data } => {
+                        let channel =
+                            self.summary
+                                .channels
+                                .get(&header.channel_id)
+                                .ok_or_else(|| Error::Log {
+                                    path: self.path.clone(),
+                                    message: format!(
+                                        "message at log time {} names unknown channel {}",
+                                        header.log_time, header.channel_id
+                                    ),
+                                })?;
+                        visit(LogEvent::Message(InputMessage {
+                            channel,
+                            sequence: header.sequence,
+                            log_time: header.log_time,
+                            publish_time: header.publish_time,
+                            data,
+                        }))?;
+                    }
                 }
             }
-        }
+            Ok(())
+        })
+    }
+
+    /// Reads chunk `k` of the summary into `f` and decompresses its records.
+    fn fetch(
+        &self,
+        k: usize,
+        f: &mut Fetched,
+        unpacker: &mut super::recover::Unpacker,
+    ) -> Result<()> {
+        f.index = k;
+        let chunk = self.read_chunk(&self.summary.chunk_indexes[k], &mut f.raw)?;
+        f.records = super::recover::chunk_records_into(
+            chunk.record.get(9..).unwrap_or_default(),
+            unpacker,
+            &mut f.unpacked,
+        );
         Ok(())
+    }
+
+    /// Starts reading and decompressing the chunks, in the order the indexed reader asks for
+    /// them, on [`READERS`] threads of `scope`, each holding the next chunk of its share ready.
+    fn read_ahead<'scope>(
+        &'scope self,
+        scope: &'scope std::thread::Scope<'scope, '_>,
+    ) -> ReadAhead {
+        let chunks = &self.summary.chunk_indexes;
+        let mut order: Vec<usize> = (0..chunks.len()).collect();
+        order.sort_by_key(|&k| (chunks[k].message_start_time, chunks[k].chunk_start_offset));
+        let (sender, fetched) = std::sync::mpsc::sync_channel(0);
+        let (recycle, recycled) = std::sync::mpsc::channel::<Fetched>();
+        let recycled = std::sync::Mutex::new(recycled);
+        let order = std::sync::Arc::new(order);
+        let recycled = std::sync::Arc::new(recycled);
+        for first in 0..READERS {
+            let (sender, order, recycled) = (sender.clone(), order.clone(), recycled.clone());
+            scope.spawn(move || {
+                let mut unpacker = super::recover::Unpacker::default();
+                for &k in order.iter().skip(first).step_by(READERS) {
+                    let spare = recycled.lock().ok().and_then(|r| r.try_recv().ok());
+                    let mut f = spare.unwrap_or_default();
+                    let done = self.fetch(k, &mut f, &mut unpacker).map(|()| f);
+                    if sender.send(done).is_err() {
+                        return; // the reader stopped
+                    }
+                }
+            });
+        }
+        ReadAhead {
+            fetched,
+            recycle,
+            early: HashMap::new(),
+            path: self.path.clone(),
+        }
     }
 
     /// Reads `len` bytes at `offset` into `buffer`, checked against the file's size.

@@ -91,7 +91,7 @@ pub fn view(
         ..TfParams::default()
     });
     let mut clouds: HashMap<u64, Cloud> = HashMap::new();
-    reader.for_each(|event| {
+    reader.for_each_read_ahead(|event| {
         let message = match event {
             LogEvent::Message(message) => message,
             LogEvent::Damaged(fault) => {
@@ -166,7 +166,7 @@ pub fn view(
     };
     let (mut unposed, mut grids) = (0, 0);
     let mut latest = (0usize, 0u64);
-    reader.for_each(|event| {
+    reader.for_each_read_ahead(|event| {
         let LogEvent::Message(message) = event else {
             return Ok(());
         };
