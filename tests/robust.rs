@@ -345,7 +345,10 @@ fn reading_ahead_gives_the_same_events_as_reading_in_turn_damage_and_all() {
         seen
     };
     let (in_turn, ahead) = (events(false), events(true));
-    assert_eq!(in_turn.iter().filter(|e| e.starts_with("damaged")).count(), 1);
+    assert_eq!(
+        in_turn.iter().filter(|e| e.starts_with("damaged")).count(),
+        1
+    );
     assert!(in_turn.len() > 40, "{}", in_turn.len());
     assert_eq!(in_turn, ahead);
 }

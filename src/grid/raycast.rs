@@ -123,25 +123,36 @@ impl Ground {
                 .then(|| j as usize * width + i as usize)
         };
         for p in points {
-            if let Some(k) = index(p[0] as f64, p[1] as f64) {
-                lowest[k] = lowest[k].min(p[2]);
+            if let Some(k) = index(p[0] as f64, p[1] as f64)
+                && p[2] < lowest[k]
+            {
+                lowest[k] = p[2];
             }
         }
-        let r = params.ground_radius as i64;
+        // The lowest within `radius` cells: along rows, then along columns, which is the
+        // lowest over the square.
+        let r = params.ground_radius;
+        let mut along_rows = vec![f32::INFINITY; width * height];
+        for (row, out) in lowest
+            .chunks_exact(width)
+            .zip(along_rows.chunks_exact_mut(width))
+        {
+            for (i, out) in out.iter_mut().enumerate() {
+                *out = row[i.saturating_sub(r)..(i + r + 1).min(width)]
+                    .iter()
+                    .fold(f32::INFINITY, |m, &z| m.min(z));
+            }
+        }
         let mut z = vec![f32::NAN; width * height];
-        for j in 0..height as i64 {
-            for i in 0..width as i64 {
-                let mut m = f32::INFINITY;
-                for dj in -r..=r {
-                    for di in -r..=r {
-                        let (a, b) = (i + di, j + dj);
-                        if a >= 0 && b >= 0 && (a as usize) < width && (b as usize) < height {
-                            m = m.min(lowest[b as usize * width + a as usize]);
-                        }
-                    }
-                }
+        for j in 0..height {
+            let rows = j.saturating_sub(r)..(j + r + 1).min(height);
+            for i in 0..width {
+                let m = rows
+                    .clone()
+                    .map(|b| along_rows[b * width + i])
+                    .fold(f32::INFINITY, f32::min);
                 if m.is_finite() {
-                    z[j as usize * width + i as usize] = m;
+                    z[j * width + i] = m;
                 }
             }
         }
