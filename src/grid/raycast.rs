@@ -476,20 +476,26 @@ enum End {
     Obstacle = 2,
 }
 
-/// The end cells of one scan's rays: per cell of the window, the height steps its rays end at
-/// (a bit mask over the 64 steps around the sensor's height, the rare others in `far`) and the
-/// kinds of end (a bit per [`End`]).
+/// The end cells of one scan's rays: per cell of the window, one word of the kinds of end its
+/// rays have (a bit per [`End`], the low [`KIND_BITS`]) and the height steps they end at (a
+/// bit each for the [`STEPS`] steps around the sensor's height; the rare others in `far`).
+/// One word, so that a return costs one access to the table.
 #[derive(Debug, Default)]
 struct EndCells {
-    /// Height step of bit 0.
+    /// Height step of the first step bit.
     base: i64,
-    masks: Vec<u64>,
-    kinds: Vec<u8>,
+    cells: Vec<u64>,
     /// Cells with a ray, in first-seen order.
     touched: Vec<u32>,
     /// (cell, height step) of the ends outside the masks' steps.
     far: Vec<(u32, i64)>,
 }
+
+/// Low bits of an [`EndCells`] word that hold the kinds of end.
+const KIND_BITS: u32 = 3;
+
+/// Height steps an [`EndCells`] word holds: ±7.5 m around the sensor at 0.25 m.
+const STEPS: i64 = 64 - KIND_BITS as i64;
 
 thread_local! {
     /// Kept per thread: the table spans the window, and a scan touches a small part of it.
@@ -500,32 +506,32 @@ impl EndCells {
     /// Clears the cells the last scan touched, for a window of `len` cells and masks centred on
     /// height step `centre`.
     fn reset(&mut self, len: usize, centre: i64) {
-        if self.masks.len() != len {
-            self.masks = vec![0; len];
-            self.kinds = vec![0; len];
+        if self.cells.len() != len {
+            self.cells = vec![0; len];
         } else {
             for &index in &self.touched {
-                self.masks[index as usize] = 0;
-                self.kinds[index as usize] = 0;
+                self.cells[index as usize] = 0;
             }
         }
         self.touched.clear();
         self.far.clear();
-        self.base = centre - 32;
+        self.base = centre - STEPS / 2;
     }
 
     #[inline]
     fn add(&mut self, index: usize, zq: i64, end: End) {
-        if self.kinds[index] == 0 {
+        let cell = &mut self.cells[index];
+        if *cell == 0 {
             self.touched.push(index as u32);
         }
-        self.kinds[index] |= 1 << end as u8;
         let bit = zq - self.base;
-        if (0..64).contains(&bit) {
-            self.masks[index] |= 1 << bit;
+        let height = if (0..STEPS).contains(&bit) {
+            1 << (bit as u32 + KIND_BITS)
         } else {
             self.far.push((index as u32, zq));
-        }
+            0
+        };
+        *cell |= 1 << end as u8 | height;
     }
 
     /// Calls `f(cell, heights, kinds)` for each touched cell in index order, with its distinct
@@ -539,7 +545,8 @@ impl EndCells {
             let split = far.partition_point(|&(i, _)| i <= index);
             let (own, rest) = far.split_at(split);
             far = rest;
-            let (mask, base) = (self.masks[index as usize], self.base);
+            let (cell, base) = (self.cells[index as usize], self.base);
+            let mask = cell >> KIND_BITS;
             let low = own.iter().map(|&(_, zq)| zq).take_while(|&zq| zq < base);
             let mut left = mask;
             let bits = std::iter::from_fn(move || {
@@ -553,7 +560,7 @@ impl EndCells {
             f(
                 index as usize,
                 &mut low.chain(bits).chain(high),
-                self.kinds[index as usize],
+                (cell & ((1 << KIND_BITS) - 1)) as u8,
             );
         }
     }
@@ -841,7 +848,7 @@ mod tests {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
         let mut ends = EndCells::default();
         for round in 0..3 {
-            // Heights around step 7 (the sensor's), most within the mask's 64 steps.
+            // Heights around step 7 (the sensor's), most within the word's steps.
             ends.reset(50, 7);
             let mut truth = std::collections::BTreeMap::<usize, (Vec<i64>, u8)>::new();
             for _ in 0..400 {
@@ -865,11 +872,11 @@ mod tests {
                     (cell, (zs, kinds))
                 })
                 .collect();
-            assert!(truth.iter().any(|(_, (zs, _))| zs[0] < 7 - 32));
+            assert!(truth.iter().any(|(_, (zs, _))| zs[0] < 7 - STEPS / 2));
             assert!(
                 truth
                     .iter()
-                    .any(|(_, (zs, _))| *zs.last().unwrap() >= 7 + 32)
+                    .any(|(_, (zs, _))| *zs.last().unwrap() >= 7 - STEPS / 2 + STEPS)
             );
             assert_eq!(seen, truth, "round {round}");
         }
