@@ -379,6 +379,22 @@ struct Segment {
     dz_hi: f32,
 }
 
+impl Segment {
+    /// From the sensor at `(su, sv, z0)` to end heights `z_lo..=z_hi` over `(eu, ev)`.
+    fn new(sensor: (f64, f64, f32), (eu, ev): (f64, f64), z_lo: f32, z_hi: f32) -> Segment {
+        let (su, sv, z0) = sensor;
+        Segment {
+            su,
+            sv,
+            eu,
+            ev,
+            z0,
+            dz_lo: z_lo - z0,
+            dz_hi: z_hi - z0,
+        }
+    }
+}
+
 /// Marks [`MISS`] in each cell the rays cross between parameters `t0` and `t1` (excluding their
 /// end cell) where, at the middle of the cell's crossing, the height of one of them above that
 /// cell's ground is within `band`.
@@ -684,15 +700,7 @@ pub fn scan_evidence(
                 let Some((t0, t1)) = walk_stretch(sz, z_lo, z_hi, band_here) else {
                     continue;
                 };
-                let ray = Segment {
-                    su,
-                    sv,
-                    eu,
-                    ev,
-                    z0: sz,
-                    dz_lo: z_lo - sz,
-                    dz_hi: z_hi - sz,
-                };
+                let ray = Segment::new((su, sv, sz), (eu, ev), z_lo, z_hi);
                 clear_along(
                     &ray,
                     t0 as f64,
@@ -811,15 +819,7 @@ mod tests {
                 let last = *heights.last().unwrap();
                 heights.push(last + rng.random_range(0.0..band.1 - band.0));
             }
-            let ray = |lo: f32, hi: f32| Segment {
-                su,
-                sv,
-                eu,
-                ev,
-                z0: sz,
-                dz_lo: lo - sz,
-                dz_hi: hi - sz,
-            };
+            let ray = |lo: f32, hi: f32| Segment::new((su, sv, sz), (eu, ev), lo, hi);
             let mut one_by_one = vec![0u8; window.len()];
             for &z in &heights {
                 if let Some((t0, t1)) = band_stretch(sz, z, anywhere.0, anywhere.1) {
@@ -928,15 +928,7 @@ mod tests {
                 );
                 let z_lo = rng.random_range(-0.5f32..3.0);
                 let z_hi = z_lo + rng.random_range(0.0..0.7);
-                let ray = Segment {
-                    su,
-                    sv,
-                    eu,
-                    ev,
-                    z0: sz,
-                    dz_lo: z_lo - sz,
-                    dz_hi: z_hi - sz,
-                };
+                let ray = Segment::new((su, sv, sz), (eu, ev), z_lo, z_hi);
                 let k = sector_of(eu - su, ev - sv);
                 let bands = [
                     ((g_lo + band.0, g_hi + band.1), &mut whole),
