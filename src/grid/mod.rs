@@ -83,9 +83,14 @@ impl GridWindow {
 
     /// Row-major index of `cell`, if inside.
     pub fn index(&self, cell: Cell) -> Option<usize> {
+        self.local(cell).map(|(i, j)| j * self.width + i)
+    }
+
+    /// Column and row of `cell` in the window, if inside.
+    pub fn local(&self, cell: Cell) -> Option<(usize, usize)> {
         let (i, j) = (cell.0 - self.origin.0, cell.1 - self.origin.1);
         (i >= 0 && j >= 0 && (i as usize) < self.width && (j as usize) < self.height)
-            .then(|| j as usize * self.width + i as usize)
+            .then_some((i as usize, j as usize))
     }
 
     /// The lattice cell at row-major `index`.

@@ -181,12 +181,7 @@ impl Ground {
 
     /// The ground height under each cell of `window`, row-major.
     pub fn on_window(&self, window: &GridWindow) -> Vec<f32> {
-        let lookup = self.lookup(window);
-        let mut out = Vec::with_capacity(window.len());
-        for j in 0..window.height {
-            out.extend((0..window.width).map(|i| lookup.at(i, j)));
-        }
-        out
+        self.lookup(window).cells()
     }
 
     /// The ground under the cells of `window`, as the coarse grid and where each of the
@@ -232,6 +227,15 @@ struct GroundLookup {
 }
 
 impl GroundLookup {
+    /// The ground under every cell of the window, row-major.
+    fn cells(&self) -> Vec<f32> {
+        let mut out = Vec::with_capacity(self.columns.len() * self.rows.len());
+        for j in 0..self.rows.len() {
+            out.extend((0..self.columns.len()).map(|i| self.at(i, j)));
+        }
+        out
+    }
+
     /// The ground under window cell `(i, j)`.
     #[inline]
     fn at(&self, i: usize, j: usize) -> f32 {
@@ -284,6 +288,7 @@ impl SectorGround {
         // cell's footprint is grown by a window cell on every side to cover the cells that
         // take its ground.
         let ratio = ground.resolution / window.resolution;
+        let (w, h) = (window.width as f64, window.height as f64);
         for cj in 0..ground.height {
             for ci in 0..ground.width {
                 let z = ground.z[cj * ground.width + ci];
@@ -294,7 +299,6 @@ impl SectorGround {
                 let v0 = (ground.origin.1 + cj as i64) as f64 * ratio - window.origin.1 as f64;
                 let (x0, x1) = (u0 - 1.0 - su, u0 + ratio + 1.0 - su);
                 let (y0, y1) = (v0 - 1.0 - sv, v0 + ratio + 1.0 - sv);
-                let (w, h) = (window.width as f64, window.height as f64);
                 if x1 < -su || x0 > w - su || y1 < -sv || y0 > h - sv {
                     continue; // no window cell takes this ground
                 }
@@ -503,7 +507,7 @@ struct EndCells {
     cells: Vec<u64>,
     /// Cells with a ray, in first-seen order.
     touched: Vec<u32>,
-    /// (cell, height step) of the ends outside the masks' steps.
+    /// (cell, height step) of the ends outside the words' steps.
     far: Vec<(u32, i64)>,
 }
 
@@ -519,8 +523,8 @@ thread_local! {
 }
 
 impl EndCells {
-    /// Clears the cells the last scan touched, for a window of `len` cells and masks centred on
-    /// height step `centre`.
+    /// Clears the cells the last scan touched, for a window of `len` cells and height steps
+    /// centred on step `centre`.
     fn reset(&mut self, len: usize, centre: i64) {
         if self.cells.len() != len {
             self.cells = vec![0; len];
@@ -600,8 +604,8 @@ pub fn scan_evidence(
     );
     let clear_max = params.clear_max_height.min(params.obstacle_max_height) as f32;
 
-    let ground_cells = ground.on_window(window);
     let ground_at = ground.lookup(window);
+    let ground_cells = ground_at.cells();
     // Deduplicate: per end cell, the set of end height steps and the kinds of end, in a table
     // over the window that each scan leaves clean for the next.
     let (max_r2, inv_step) = (max_range * max_range, 1.0 / params.height_step);
@@ -618,12 +622,9 @@ pub fn scan_evidence(
             } else {
                 (p[0] as f64, p[1] as f64, p[2] as f64, false)
             };
-            let (ci, cj) = cell_of(x, y, res);
-            let (i, j) = (ci - window.origin.0, cj - window.origin.1);
-            if i < 0 || j < 0 || i as usize >= window.width || j as usize >= window.height {
+            let Some((i, j)) = window.local(cell_of(x, y, res)) else {
                 continue;
-            }
-            let (i, j) = (i as usize, j as usize);
+            };
             let index = j * window.width + i;
             let end = if truncated {
                 End::Nothing

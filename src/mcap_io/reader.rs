@@ -267,9 +267,9 @@ impl LogReader {
         self.for_each_reading(false, visit)
     }
 
-    /// [`for_each`](Self::for_each), with the next chunk read and decompressed on a thread of
-    /// its own while `visit` takes this one: for readers that leave a core idle (`view`), at
-    /// the cost of a second chunk in memory.
+    /// [`for_each`](Self::for_each), with the next chunks read and decompressed on
+    /// [`READERS`] threads of their own while `visit` takes this one: for readers that leave a
+    /// core idle (`view`), at the cost of a few chunks in memory.
     pub fn for_each_read_ahead(&self, visit: impl FnMut(LogEvent<'_>) -> Result<()>) -> Result<()> {
         self.for_each_reading(true, visit)
     }
@@ -413,9 +413,11 @@ impl LogReader {
         order.sort_by_key(|&k| (chunks[k].message_start_time, chunks[k].chunk_start_offset));
         let (sender, fetched) = std::sync::mpsc::sync_channel(0);
         let (recycle, recycled) = std::sync::mpsc::channel::<Fetched>();
-        let recycled = std::sync::Mutex::new(recycled);
-        let order = std::sync::Arc::new(order);
-        let recycled = std::sync::Arc::new(recycled);
+        // Shared by the reading threads, which outlive this call.
+        let (order, recycled) = (
+            std::sync::Arc::new(order),
+            std::sync::Arc::new(std::sync::Mutex::new(recycled)),
+        );
         for first in 0..READERS {
             let (sender, order, recycled) = (sender.clone(), order.clone(), recycled.clone());
             scope.spawn(move || {

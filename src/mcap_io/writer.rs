@@ -181,6 +181,7 @@ fn seal(
     level: u32,
     out: Vec<u8>,
 ) -> std::io::Result<SealedChunk> {
+    let uncompressed_size = chunk.records.len() as u64;
     let mut records_crc = crc32fast::Hasher::new();
     records_crc.update(&chunk.records);
     // Uncompressed, the records are the data as they are: no copy, and no second CRC.
@@ -197,10 +198,7 @@ fn seal(
     let header = records::ChunkHeader {
         message_start_time: start,
         message_end_time: end,
-        uncompressed_size: match compression {
-            Compression::None => data.len() as u64,
-            _ => spare.len() as u64,
-        },
+        uncompressed_size,
         uncompressed_crc: records_crc.finalize(),
         compression: compression.record_name().into(),
         compressed_size: data.len() as u64,
