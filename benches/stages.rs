@@ -1,6 +1,7 @@
-//! Micro-benchmarks of `process`'s hot stages on one simulated KITTI-size scan (125k points):
-//! PointCloud2 decode, registration, grid binning (the report's height count), ray casting,
-//! the map update and encoding the registered cloud.
+//! Micro-benchmarks of `process`'s hot stages on simulated KITTI-size scans (125k points each):
+//! on one scan, PointCloud2 decode, registration, grid binning (the report's height count), ray
+//! casting, the map update and encoding the registered cloud; on ten consecutive scans, the
+//! voxel map cloud.
 //!
 //!     cargo bench --bench stages [-- FILTER]
 
@@ -17,6 +18,7 @@ use scanmap::pointcloud::{Layout, xyzi_cloud};
 use scanmap::process::register;
 use scanmap::ros2::{self, PointCloud2, RosMessage, Time};
 use scanmap::synth::{self, LidarParams, SynthParams};
+use scanmap::voxel::VoxelMap;
 
 fn stages(c: &mut Criterion) {
     let params = SynthParams {
@@ -70,6 +72,39 @@ fn stages(c: &mut Criterion) {
             let cloud = xyzi_cloud(black_box(&registered), "world", Time::default());
             ros2::cdr::encode_into(&cloud, &mut out).unwrap();
             out.len()
+        })
+    });
+    group.finish();
+
+    // The voxel map takes scans in turn, and its cost is the random access to a table that
+    // grows with them: ten consecutive scans of the drive into a fresh map.
+    let params = SynthParams {
+        scans: 10,
+        ..SynthParams::default()
+    };
+    let world = synth::world(&params);
+    let scans: Vec<_> = world
+        .world_from_lidar
+        .iter()
+        .enumerate()
+        .map(|(i, pose)| {
+            let mut points =
+                synth::simulate(&world.scene, pose, &LidarParams::default(), i as u64).points;
+            register(&mut points, pose);
+            (points, pose.translation.vector)
+        })
+        .collect();
+    let mut group = c.benchmark_group("scans");
+    group.throughput(Throughput::Elements(
+        scans.iter().map(|(p, _)| p.len() as u64).sum(),
+    ));
+    group.bench_function("voxel map, 10 scans", |b| {
+        b.iter(|| {
+            let mut map = VoxelMap::new(0.2);
+            for (points, at) in &scans {
+                map.add_near(black_box(points), at.x, at.y, 40.0);
+            }
+            map.len()
         })
     });
     group.finish();
