@@ -15,7 +15,7 @@ use scanmap::grid::map::TiledMap;
 use scanmap::grid::raycast::{RaycastParams, scan_evidence};
 use scanmap::math::Point3;
 use scanmap::pointcloud::{Layout, xyzi_cloud};
-use scanmap::process::register;
+use scanmap::process::{ProcessParams, register};
 use scanmap::ros2::{self, PointCloud2, RosMessage, Time};
 use scanmap::synth::{self, LidarParams, SynthParams};
 use scanmap::voxel::VoxelMap;
@@ -34,7 +34,9 @@ fn stages(c: &mut Criterion) {
     let mut registered = scan.points.clone();
     register(&mut registered, &pose);
     let sensor = Point3::from(pose.translation.vector);
-    let window = GridWindow::centred_on(&sensor, 80.0, 0.2);
+    let defaults = ProcessParams::default();
+    let (extent, resolution) = (defaults.mapper.extent, defaults.mapper.resolution);
+    let window = GridWindow::centred_on(&sensor, extent, resolution);
     let raycast = RaycastParams::default();
     let evidence = scan_evidence(&registered, &sensor, &window, &raycast);
 
@@ -56,14 +58,14 @@ fn stages(c: &mut Criterion) {
         b.iter(|| register(black_box(&mut points), &pose))
     });
     group.bench_function("height-count binning", |b| {
-        b.iter(|| height_count::voxels(black_box(&registered), 0.2, 0.2).len())
+        b.iter(|| height_count::voxels(black_box(&registered), resolution, resolution).len())
     });
     group.bench_function("ray casting", |b| {
         b.iter(|| scan_evidence(black_box(&registered), &sensor, &window, &raycast))
     });
     group.bench_function("map update", |b| {
         let logodds = LogOdds::from(LogOddsParams::default());
-        let mut map = TiledMap::new(0.2, logodds);
+        let mut map = TiledMap::new(resolution, logodds);
         b.iter(|| map.update(black_box(&evidence)))
     });
     group.bench_function("encode registered cloud", |b| {
@@ -77,7 +79,8 @@ fn stages(c: &mut Criterion) {
     group.finish();
 
     // The voxel map takes scans in turn, and its cost is the random access to a table that
-    // grows with them: ten consecutive scans of the drive into a fresh map.
+    // grows with them: ten consecutive scans of the drive into a fresh map, as `process` adds
+    // them (its voxel size, the points within half the grid's extent).
     let params = SynthParams {
         scans: 10,
         ..SynthParams::default()
@@ -100,9 +103,9 @@ fn stages(c: &mut Criterion) {
     ));
     group.bench_function("voxel map, 10 scans", |b| {
         b.iter(|| {
-            let mut map = VoxelMap::new(0.2);
+            let mut map = VoxelMap::new(defaults.voxel);
             for (points, at) in &scans {
-                map.add_near(black_box(points), at.x, at.y, 40.0);
+                map.add_near(black_box(points), at.x, at.y, 0.5 * extent);
             }
             map.len()
         })

@@ -120,16 +120,8 @@ impl VoxelMap {
             let (dx, dy) = (c[0] as f64 - x, c[1] as f64 - y);
             dx * dx + dy * dy > r2 && s.last + stale <= newest
         };
-        let mut keyed: Vec<_> = self
-            .voxels
-            .iter()
-            .filter(|(k, s)| far(k, s))
-            .map(|(k, s)| (*k, *s))
-            .collect();
+        let mut keyed: Vec<_> = self.voxels.extract_if(|k, s| far(k, s)).collect();
         sort_by_voxel(&mut keyed, |(k, _)| *k);
-        for (k, _) in &keyed {
-            self.voxels.remove(k);
-        }
         keyed
             .into_iter()
             .map(|(k, s)| s.centroid(&k, size))
