@@ -80,7 +80,7 @@ fn stages(c: &mut Criterion) {
 
     // The voxel map takes scans in turn, and its cost is the random access to a table that
     // grows with them: ten consecutive scans of the drive into a fresh map, as `process` adds
-    // them (its voxel size, the points within half the grid's extent).
+    // them (its voxel size and range).
     let params = SynthParams {
         scans: 10,
         ..SynthParams::default()
@@ -105,7 +105,7 @@ fn stages(c: &mut Criterion) {
         b.iter(|| {
             let mut map = VoxelMap::new(defaults.voxel);
             for (points, at) in &scans {
-                map.add_near(black_box(points), at.x, at.y, 0.5 * extent);
+                map.add_near(black_box(points), at.x, at.y, defaults.voxel_range());
             }
             map.len()
         })

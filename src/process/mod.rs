@@ -63,6 +63,14 @@ pub struct ProcessParams {
     pub png_dir: Option<PathBuf>,
 }
 
+impl ProcessParams {
+    /// How far from the sensor (horizontally) returns enter the voxel cloud, and beyond which
+    /// its voxels are left behind: half the grid extent, the reach of the scan grids.
+    pub fn voxel_range(&self) -> f64 {
+        0.5 * self.mapper.extent
+    }
+}
+
 impl Default for ProcessParams {
     fn default() -> Self {
         ProcessParams {
@@ -782,9 +790,8 @@ impl Run<'_> {
         }
         self.scans += 1;
         self.points += points.len() as u64;
-        let half_extent = 0.5 * self.params.mapper.extent;
         self.voxels
-            .add_near(points, sensor.x, sensor.y, half_extent)
+            .add_near(points, sensor.x, sensor.y, self.params.voxel_range())
             .map_err(|_| self.voxels_stopped())?;
         // On this thread: a join would queue behind the pool's work on later scans.
         let grids = self.mapper.add(observation);
@@ -882,7 +889,7 @@ impl Run<'_> {
     /// last `--map-every` scans; then forgotten), at the time of scan `at`.
     fn publish_voxels_behind(&mut self, at: &ScanTime, world: &str) -> Result<()> {
         if let Some(sensor) = self.trajectory.last().map(|p| p.pose.position) {
-            let radius = 0.5 * self.params.mapper.extent;
+            let radius = self.params.voxel_range();
             let stale = self.params.map_every as u32;
             let far = self
                 .voxels
