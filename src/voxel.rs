@@ -121,6 +121,16 @@ impl VoxelMap {
             dx * dx + dy * dy > r2 && s.last + stale <= newest
         };
         let mut keyed: Vec<_> = self.voxels.extract_if(|k, s| far(k, s)).collect();
+        // Removed voxels can leave markers that take up the table's room. Once they leave
+        // less than an eighth of the voxels' number free, the table would double the next
+        // time it fills, though the voxels have not grown: it is rebuilt at its size instead.
+        let len = self.voxels.len();
+        if self.voxels.capacity() - len < len / 8 {
+            let mut rebuilt =
+                FxHashMap::with_capacity_and_hasher(len + len / 8, Default::default());
+            rebuilt.extend(self.voxels.drain());
+            self.voxels = rebuilt;
+        }
         sort_by_voxel(&mut keyed, |(k, _)| *k);
         keyed
             .into_iter()
@@ -211,5 +221,30 @@ mod tests {
             "the voxel seen in the last scan stays"
         );
         assert_eq!(map.points(), [[0.5, 0.5, 0.0, 1.0], [50.5, 0.5, 0.0, 2.0]]);
+    }
+
+    #[test]
+    fn a_neighbourhood_moving_on_keeps_its_table_size() {
+        // A strip of 120 × 100 voxels moving on by 10 a scan: about 12k voxels are kept
+        // throughout, filling the table's 14k places about as full as the 300-scan bench
+        // log's voxels fill theirs, and 1k come in and 1k leave each scan. Without the
+        // rebuild, the markers of the voxels removed make the table double within 15 scans.
+        let mut map = VoxelMap::new(1.0);
+        let mut most = 0;
+        for scan in 0..400 {
+            let points: Vec<Point> = (scan * 10..scan * 10 + 120)
+                .flat_map(|i| (0..100).map(move |j| [i as f32 + 0.5, j as f32 + 0.5, 0.5, 1.0]))
+                .collect();
+            map.add(&points);
+            let front = (scan * 10 + 120) as f64;
+            // Just more than the strip's length: a voxel is forgotten a scan after it left.
+            map.evict_behind(front, 50.0, 121.0, 1);
+            most = most.max(map.len());
+            assert!(
+                map.voxels.capacity() <= 2 * most,
+                "scan {scan}: room for {} voxels, at most {most} held",
+                map.voxels.capacity()
+            );
+        }
     }
 }

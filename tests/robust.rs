@@ -321,7 +321,7 @@ fn reading_ahead_gives_the_same_events_as_reading_in_turn_damage_and_all() {
     let bad = dir.join("damaged-read-ahead.mcap");
     std::fs::write(&bad, &bytes).unwrap();
     let reader = LogReader::open(&bad).unwrap();
-    let events = |ahead: bool| {
+    let events = |readers: usize| {
         let mut seen = Vec::new();
         let mut record = |event: LogEvent<'_>| {
             seen.push(match event {
@@ -337,18 +337,21 @@ fn reading_ahead_gives_the_same_events_as_reading_in_turn_damage_and_all() {
             });
             Ok(())
         };
-        if ahead {
-            reader.for_each_read_ahead(&mut record).unwrap();
+        if readers > 0 {
+            reader.for_each_read_ahead(readers, &mut record).unwrap();
         } else {
             reader.for_each(&mut record).unwrap();
         }
         seen
     };
-    let (in_turn, ahead) = (events(false), events(true));
+    let in_turn = events(0);
     assert_eq!(
         in_turn.iter().filter(|e| e.starts_with("damaged")).count(),
         1
     );
     assert!(in_turn.len() > 40, "{}", in_turn.len());
-    assert_eq!(in_turn, ahead);
+    // One reader ahead (`process`) and two taking turns (`view`).
+    for readers in [1, 2] {
+        assert_eq!(in_turn, events(readers), "{readers} readers");
+    }
 }

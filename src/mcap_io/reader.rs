@@ -53,9 +53,6 @@ pub struct RawChunk<'a> {
     pub message_indexes: &'a [u8],
 }
 
-/// Threads reading and decompressing chunks ahead of the reader, taking turns.
-const READERS: usize = 2;
-
 /// A chunk as fetched: its index in the summary, its bytes as stored (the record and its
 /// message indexes), and its records decompressed, or what is wrong with them.
 struct Fetched {
@@ -264,19 +261,24 @@ impl LogReader {
     /// Calls `visit` with every message in log-time order, and with each chunk as it is first
     /// read (before its messages).
     pub fn for_each(&self, visit: impl FnMut(LogEvent<'_>) -> Result<()>) -> Result<()> {
-        self.for_each_reading(false, visit)
+        self.for_each_reading(0, visit)
     }
 
-    /// [`for_each`](Self::for_each), with the next chunks read and decompressed on
-    /// [`READERS`] threads of their own while `visit` takes this one: for readers that leave a
-    /// core idle (`view`), at the cost of a few chunks in memory.
-    pub fn for_each_read_ahead(&self, visit: impl FnMut(LogEvent<'_>) -> Result<()>) -> Result<()> {
-        self.for_each_reading(true, visit)
+    /// [`for_each`](Self::for_each), with the next chunks read and decompressed on `readers`
+    /// threads of their own, taking turns, while `visit` takes this one: decompression leaves
+    /// the thread that `visit` keeps busy, at the cost of a chunk in memory per reader.
+    pub fn for_each_read_ahead(
+        &self,
+        readers: usize,
+        visit: impl FnMut(LogEvent<'_>) -> Result<()>,
+    ) -> Result<()> {
+        self.for_each_reading(readers.max(1), visit)
     }
 
+    /// Reads on `readers` threads ahead, or here if none.
     fn for_each_reading(
         &self,
-        read_ahead: bool,
+        readers: usize,
         mut visit: impl FnMut(LogEvent<'_>) -> Result<()>,
     ) -> Result<()> {
         if self.recovered.is_some() {
@@ -303,8 +305,8 @@ impl LogReader {
             .collect();
         let mut reader = IndexedReader::new_with_options(&plain, options).map_err(fail)?;
         std::thread::scope(|scope| {
-            let mut chunks = if read_ahead {
-                Chunks::Ahead(self.read_ahead(scope))
+            let mut chunks = if readers > 0 {
+                Chunks::Ahead(self.read_ahead(scope, readers))
             } else {
                 Chunks::Here(Box::default())
             };
@@ -403,10 +405,11 @@ impl LogReader {
     }
 
     /// Starts reading and decompressing the chunks, in the order the indexed reader asks for
-    /// them, on [`READERS`] threads of `scope`, each holding the next chunk of its share ready.
+    /// them, on `readers` threads of `scope`, each holding the next chunk of its share ready.
     fn read_ahead<'scope>(
         &'scope self,
         scope: &'scope std::thread::Scope<'scope, '_>,
+        readers: usize,
     ) -> ReadAhead {
         let chunks = &self.summary.chunk_indexes;
         let mut order: Vec<usize> = (0..chunks.len()).collect();
@@ -418,11 +421,11 @@ impl LogReader {
             std::sync::Arc::new(order),
             std::sync::Arc::new(std::sync::Mutex::new(recycled)),
         );
-        for first in 0..READERS {
+        for first in 0..readers {
             let (sender, order, recycled) = (sender.clone(), order.clone(), recycled.clone());
             scope.spawn(move || {
                 let mut unpacker = super::recover::Unpacker::default();
-                for &k in order.iter().skip(first).step_by(READERS) {
+                for &k in order.iter().skip(first).step_by(readers) {
                     let spare = recycled.lock().ok().and_then(|r| r.try_recv().ok());
                     let mut f = spare.unwrap_or_default();
                     let done = self.fetch(k, &mut f, &mut unpacker).map(|()| f);

@@ -459,7 +459,10 @@ pub fn process_observed<'a>(
             .map(|_| crate::png::TopView::new(params.mapper.resolution)),
     };
 
-    reader.for_each(|event| {
+    // One thread reads and decompresses the next chunk while this one writes: decompressing
+    // point clouds is about a third of this thread's work otherwise. The pool keeps both cores busy
+    // meanwhile, so a second reader would only hold another chunk in memory.
+    reader.for_each_read_ahead(1, |event| {
         let message = match event {
             LogEvent::Chunk(chunk) if passthrough => {
                 let (index, record, indexes) = (chunk.index, chunk.record, chunk.message_indexes);

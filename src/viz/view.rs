@@ -16,6 +16,10 @@ use crate::mcap_io::{InputMessage, LogEvent, LogReader};
 use crate::names::{self, WORLD_FRAME};
 use crate::process;
 use crate::ros2::{self, OccupancyGrid, PointCloud2, RosMessage, TFMessage};
+
+/// Threads reading and decompressing chunks ahead: logging leaves a core idle, and two keep
+/// it busy.
+const READERS: usize = 2;
 use crate::tf::{TfBuffer, TfParams};
 
 /// What `view` reads and shows.
@@ -91,7 +95,7 @@ pub fn view(
         ..TfParams::default()
     });
     let mut clouds: HashMap<u64, Cloud> = HashMap::new();
-    reader.for_each_read_ahead(|event| {
+    reader.for_each_read_ahead(READERS, |event| {
         let message = match event {
             LogEvent::Message(message) => message,
             LogEvent::Damaged(fault) => {
@@ -166,7 +170,7 @@ pub fn view(
     };
     let (mut unposed, mut grids) = (0, 0);
     let mut latest = (0usize, 0u64);
-    reader.for_each_read_ahead(|event| {
+    reader.for_each_read_ahead(READERS, |event| {
         let LogEvent::Message(message) = event else {
             return Ok(());
         };
