@@ -460,8 +460,8 @@ pub fn process_observed<'a>(
     };
 
     // One thread reads and decompresses the next chunk while this one writes: decompressing
-    // point clouds is about a third of this thread's work otherwise. The pool keeps both cores busy
-    // meanwhile, so a second reader would only hold another chunk in memory.
+    // point clouds is about a third of this thread's work otherwise. Each reader holds a
+    // chunk more in memory (about 7 MB), and the pool keeps both cores busy meanwhile.
     reader.for_each_read_ahead(1, |event| {
         let message = match event {
             LogEvent::Chunk(chunk) if passthrough => {

@@ -16,11 +16,11 @@ use crate::mcap_io::{InputMessage, LogEvent, LogReader};
 use crate::names::{self, WORLD_FRAME};
 use crate::process;
 use crate::ros2::{self, OccupancyGrid, PointCloud2, RosMessage, TFMessage};
+use crate::tf::{TfBuffer, TfParams};
 
 /// Threads reading and decompressing chunks ahead: logging leaves a core idle, and two keep
 /// it busy.
 const READERS: usize = 2;
-use crate::tf::{TfBuffer, TfParams};
 
 /// What `view` reads and shows.
 #[derive(Debug, Clone, Default)]
