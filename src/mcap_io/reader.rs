@@ -261,22 +261,14 @@ impl LogReader {
     /// Calls `visit` with every message in log-time order, and with each chunk as it is first
     /// read (before its messages).
     pub fn for_each(&self, visit: impl FnMut(LogEvent<'_>) -> Result<()>) -> Result<()> {
-        self.for_each_reading(0, visit)
+        self.for_each_read_ahead(0, visit)
     }
 
     /// [`for_each`](Self::for_each), with the next chunks read and decompressed on `readers`
     /// threads of their own, taking turns, while `visit` takes this one: decompression leaves
-    /// the thread that `visit` keeps busy, at the cost of a chunk in memory per reader.
+    /// the thread that `visit` keeps busy, at the cost of a chunk in memory per reader. With
+    /// no readers, the chunks are read on this thread, as `for_each` does.
     pub fn for_each_read_ahead(
-        &self,
-        readers: usize,
-        visit: impl FnMut(LogEvent<'_>) -> Result<()>,
-    ) -> Result<()> {
-        self.for_each_reading(readers.max(1), visit)
-    }
-
-    /// Reads on `readers` threads ahead, or here if none.
-    fn for_each_reading(
         &self,
         readers: usize,
         mut visit: impl FnMut(LogEvent<'_>) -> Result<()>,
