@@ -39,6 +39,8 @@ pub struct VoxelMap {
     size: f64,
     scans: u32,
     voxels: FxHashMap<Key, Sum>,
+    /// The table's capacity with no markers of removed voxels in it: as last built, or grown.
+    room: usize,
 }
 
 impl VoxelMap {
@@ -48,6 +50,7 @@ impl VoxelMap {
             size,
             scans: 0,
             voxels: FxHashMap::default(),
+            room: 0,
         }
     }
 
@@ -100,12 +103,12 @@ impl VoxelMap {
 
     /// One point per voxel, ordered by voxel.
     pub fn points(&self) -> Vec<Point> {
-        let mut keyed: Vec<_> = self.voxels.iter().collect();
-        sort_by_voxel(&mut keyed, |(k, _)| **k);
-        keyed
-            .into_iter()
-            .map(|(k, s)| s.centroid(k, self.size))
-            .collect()
+        in_voxel_order(
+            self.voxels
+                .iter()
+                .map(|(k, s)| (*k, s.centroid(k, self.size)))
+                .collect(),
+        )
     }
 
     /// Removes the voxels left behind — no point added in the last `stale` scans, and centroid
@@ -115,49 +118,57 @@ impl VoxelMap {
         let r2 = radius * radius;
         let newest = self.scans;
         let size = self.size;
+        // The table's capacity counts its free places: a marker of a removed voxel takes one.
+        self.room = self.room.max(self.voxels.capacity());
         let far = |k: &Key, s: &Sum| {
             let c = s.centroid(k, size);
             let (dx, dy) = (c[0] as f64 - x, c[1] as f64 - y);
             dx * dx + dy * dy > r2 && s.last + stale <= newest
         };
-        let mut keyed: Vec<_> = self.voxels.extract_if(|k, s| far(k, s)).collect();
+        let behind: Vec<_> = self
+            .voxels
+            .extract_if(|k, s| far(k, s))
+            .map(|(k, s)| (k, s.centroid(&k, size)))
+            .collect();
         // Removed voxels can leave markers that take up the table's room. Once they leave
         // less than an eighth of the voxels' number free, the table would double the next
         // time it fills, though the voxels have not grown: it is rebuilt at its size instead.
-        let len = self.voxels.len();
-        if self.voxels.capacity() - len < len / 8 {
+        // (Not when the markers are few: the table is then full of voxels, and grows.)
+        let (len, capacity) = (self.voxels.len(), self.voxels.capacity());
+        if capacity - len < len / 8 && self.room - capacity >= len / 8 {
             let mut rebuilt =
                 FxHashMap::with_capacity_and_hasher(len + len / 8, Default::default());
             rebuilt.extend(self.voxels.drain());
             self.voxels = rebuilt;
+            self.room = self.voxels.capacity();
         }
-        sort_by_voxel(&mut keyed, |(k, _)| *k);
-        keyed
-            .into_iter()
-            .map(|(k, s)| s.centroid(&k, size))
-            .collect()
+        in_voxel_order(behind)
     }
 }
 
-/// Sorts `items` by their voxel, lexicographically: by a radix sort of the voxel packed into
-/// 63 bits where it fits (within a million voxels of the origin on each axis), which takes a
-/// third of the time of comparing keys on a large map, and by comparing otherwise.
-fn sort_by_voxel<T>(items: &mut [T], key: impl Fn(&T) -> Key) {
+/// The points of `voxels` ordered by voxel, lexicographically: by a radix sort of the voxel
+/// packed into 63 bits beside its point where it fits (within a million voxels of the origin
+/// on each axis), which takes a third of the time of comparing keys on a large map, and by
+/// comparing otherwise. The packed key is worked out once, not on every pass of the sort.
+fn in_voxel_order(mut voxels: Vec<(Key, Point)>) -> Vec<Point> {
     const HALF: i64 = 1 << 20;
-    let fits = |k: Key| {
+    let fits = |k: &Key| {
         [k.0, k.1, k.2]
             .iter()
             .all(|&c| (-HALF..HALF).contains(&(c as i64)))
     };
-    if items.iter().all(|item| fits(key(item))) {
+    if voxels.iter().all(|(k, _)| fits(k)) {
         let pack = |k: Key| {
             ((k.0 as i64 + HALF) as u64) << 42
                 | ((k.1 as i64 + HALF) as u64) << 21
                 | (k.2 as i64 + HALF) as u64
         };
-        radsort::sort_by_key(items, |item| pack(key(item)));
+        let mut packed: Vec<(u64, Point)> = voxels.into_iter().map(|(k, p)| (pack(k), p)).collect();
+        radsort::sort_by_key(&mut packed, |(key, _)| *key);
+        packed.into_iter().map(|(_, p)| p).collect()
     } else {
-        items.sort_unstable_by_key(|item| key(item));
+        voxels.sort_unstable_by_key(|(k, _)| *k);
+        voxels.into_iter().map(|(_, p)| p).collect()
     }
 }
 

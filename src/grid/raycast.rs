@@ -505,8 +505,8 @@ struct EndCells {
     /// Height step of the first step bit.
     base: i64,
     cells: Vec<u64>,
-    /// Cells with a ray, in first-seen order.
-    touched: Vec<u32>,
+    /// Whether every word is 0: [`EndCells::for_each_cell`] leaves them so.
+    clean: bool,
     /// (cell, height step) of the ends outside the words' steps.
     far: Vec<(u32, i64)>,
 }
@@ -523,27 +523,23 @@ thread_local! {
 }
 
 impl EndCells {
-    /// Clears the cells the last scan touched, for a window of `len` cells and height steps
-    /// centred on step `centre`.
+    /// Readies the table for a window of `len` cells and height steps centred on step
+    /// `centre`.
     fn reset(&mut self, len: usize, centre: i64) {
         if self.cells.len() != len {
             self.cells = vec![0; len];
-        } else {
-            for &index in &self.touched {
-                self.cells[index as usize] = 0;
-            }
+        } else if !self.clean {
+            self.cells.fill(0);
         }
-        self.touched.clear();
+        self.clean = true;
         self.far.clear();
         self.base = centre - STEPS / 2;
     }
 
     #[inline]
     fn add(&mut self, index: usize, zq: i64, end: End) {
+        self.clean = false;
         let cell = &mut self.cells[index];
-        if *cell == 0 {
-            self.touched.push(index as u32);
-        }
         let bit = zq - self.base;
         let height = if (0..STEPS).contains(&bit) {
             1 << (bit as u32 + KIND_BITS)
@@ -554,18 +550,24 @@ impl EndCells {
         *cell |= 1 << end as u8 | height;
     }
 
-    /// Calls `f(cell, heights, kinds)` for each touched cell in index order, with its distinct
-    /// end height steps in ascending order.
+    /// Calls `f(cell, heights, kinds)` for each cell with a ray in index order, with its
+    /// distinct end height steps in ascending order, and leaves the table clean. Going through
+    /// the whole table costs less than listing the cells as they are first touched: a branch
+    /// on each return, and a sort.
     fn for_each_cell(&mut self, mut f: impl FnMut(usize, &mut dyn Iterator<Item = i64>, u8)) {
-        self.touched.sort_unstable();
         self.far.sort_unstable();
         self.far.dedup();
         let mut far = self.far.as_slice();
-        for &index in &self.touched {
+        let base = self.base;
+        for (index, word) in self.cells.iter_mut().enumerate() {
+            if *word == 0 {
+                continue;
+            }
+            let cell = std::mem::take(word);
+            let index = index as u32;
             let split = far.partition_point(|&(i, _)| i <= index);
             let (own, rest) = far.split_at(split);
             far = rest;
-            let (cell, base) = (self.cells[index as usize], self.base);
             let mask = cell >> KIND_BITS;
             let low = own.iter().map(|&(_, zq)| zq).take_while(|&zq| zq < base);
             let mut left = mask;
@@ -583,6 +585,7 @@ impl EndCells {
                 (cell & ((1 << KIND_BITS) - 1)) as u8,
             );
         }
+        self.clean = true;
     }
 }
 
@@ -644,7 +647,7 @@ pub fn scan_evidence(
         // Rays into the same end cell walk the same cells; one walk serves each run of their
         // end heights with no gap wider than the band (so that, at any point of the walk, the
         // run's heights there leave no gap the band could fall into unseen).
-        let mut walks: Vec<(usize, f32, f32)> = Vec::with_capacity(ends.touched.len());
+        let mut walks: Vec<(usize, f32, f32)> = Vec::with_capacity(1 << 14);
         // Taken out of the table now: while this thread waits for the walks below, it may
         // run another scan's evidence, which reuses the table.
         let mut end_marks: Vec<(u32, u8)> = Vec::new();
@@ -728,7 +731,6 @@ pub fn scan_evidence(
     } else {
         marks
     };
-
     // End cells: ground returns are misses, obstacle returns hits, and hits win.
     for (index, mark) in end_marks {
         marks[index as usize] = mark;
@@ -881,6 +883,12 @@ mod tests {
             );
             assert_eq!(seen, truth, "round {round}");
         }
+        // A scan whose cells were never listed leaves nothing behind for the next.
+        ends.add(3, 7, End::Ground);
+        ends.reset(50, 7);
+        let mut left = 0;
+        ends.for_each_cell(|_, _, _| left += 1);
+        assert_eq!(left, 0);
     }
 
     #[test]

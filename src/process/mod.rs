@@ -36,7 +36,7 @@ use crate::ros2::{
 use crate::tf::{TfBuffer, TfParams};
 use mapper::Mapper;
 use pictures::PictureDir;
-use voxel_worker::VoxelWorker;
+use voxel_worker::{VoxelFeed, VoxelParams, VoxelWorker};
 
 /// What `process` does beyond the defaults.
 #[derive(Debug, Clone)]
@@ -185,18 +185,31 @@ struct InFlight {
 /// What a scan needs no other scan for: its registered points, their encoded cloud, and its
 /// own evidence for the grids.
 struct Prepared {
-    points: Vec<Point>,
+    /// The registered points, if an observer wants them (the voxel map has them).
+    points: Option<Vec<Point>>,
+    /// How many there are.
+    count: usize,
     observation: Observation,
     registered: Result<Vec<u8>>,
 }
 
-/// Registers `cloud` with `world_from_sensor`, encodes it, and observes it for the grids.
+/// What [`prepare`] does with a scan's registered points: hands them to the voxel map as scan
+/// `scan`, and keeps a copy if `keep`.
+struct ToVoxels {
+    feed: VoxelFeed,
+    scan: usize,
+    keep: bool,
+}
+
+/// Registers `cloud` with `world_from_sensor`, encodes it, observes it for the grids, and
+/// hands its points on to the voxel map.
 fn prepare(
     cloud: Pending,
     world_from_sensor: Isometry,
     world: &str,
     mapper: &MapperParams,
     mut bytes: Vec<u8>,
+    voxels: ToVoxels,
 ) -> Prepared {
     let mut points = cloud.points;
     register(&mut points, &world_from_sensor);
@@ -206,8 +219,12 @@ fn prepare(
     bytes.clear();
     bytes.reserve_exact(points.len() * 16 + 256);
     let registered = ros2::cdr::encode_into(&message, &mut bytes).map(|()| bytes);
+    let (count, kept) = (points.len(), voxels.keep.then(|| points.clone()));
+    let at = world_from_sensor.translation.vector;
+    voxels.feed.add(voxels.scan, points, at.x, at.y);
     Prepared {
-        points,
+        points: kept,
+        count,
         observation,
         registered,
     }
@@ -436,7 +453,11 @@ pub fn process_observed<'a>(
         channels,
         tf: TfBuffer::new(params.tf.clone()),
         mapper: Mapper::new(params.mapper.clone()),
-        voxels: VoxelWorker::new(params.voxel),
+        voxels: VoxelWorker::new(VoxelParams {
+            size: params.voxel,
+            range: params.voxel_range(),
+            every: params.map_every,
+        }),
         trajectory: Vec::new(),
         pending: VecDeque::new(),
         in_flight: VecDeque::new(),
@@ -741,8 +762,14 @@ impl Run<'_> {
         let sensor_frame = cloud.frame.clone();
         let frame = world.clone();
         let bytes = self.buffers.bytes.pop().unwrap_or_default();
+        let voxels = ToVoxels {
+            feed: self.voxels.feed(),
+            scan: self.scans + self.in_flight.len() + 1,
+            keep: self.observer.is_some(),
+        };
         rayon::spawn(move || {
-            let _ = sender.send(prepare(cloud, world_from_sensor, &frame, &mapper, bytes));
+            let prepared = prepare(cloud, world_from_sensor, &frame, &mapper, bytes, voxels);
+            let _ = sender.send(prepared);
         });
         self.in_flight.push_back(InFlight {
             at,
@@ -779,11 +806,11 @@ impl Run<'_> {
         };
         let Prepared {
             points,
+            count,
             observation,
             registered,
         } = prepared;
-        let sensor = scan.world_from_sensor.translation.vector;
-        if let Some(observer) = self.observer.as_deref_mut() {
+        if let (Some(observer), Some(points)) = (self.observer.as_deref_mut(), points) {
             let stamp = scan.at.stamp.to_nanos();
             if self.scans == 0 {
                 let fixed = self.tf.static_children(&scan.frame);
@@ -792,10 +819,7 @@ impl Run<'_> {
             observer.scan(scan.at.index, stamp, &scan.world_from_sensor, &points)?;
         }
         self.scans += 1;
-        self.points += points.len() as u64;
-        self.voxels
-            .add_near(points, sensor.x, sensor.y, self.params.voxel_range())
-            .map_err(|_| self.voxels_stopped())?;
+        self.points += count as u64;
         // On this thread: a join would queue behind the pool's work on later scans.
         let grids = self.mapper.add(observation);
         self.trajectory.push(PoseStamped {
@@ -891,16 +915,9 @@ impl Run<'_> {
     /// Publishes the voxels left behind (more than half the extent away and not seen in the
     /// last `--map-every` scans; then forgotten), at the time of scan `at`.
     fn publish_voxels_behind(&mut self, at: &ScanTime, world: &str) -> Result<()> {
-        if let Some(sensor) = self.trajectory.last().map(|p| p.pose.position) {
-            let radius = self.params.voxel_range();
-            let stale = self.params.map_every as u32;
-            let far = self
-                .voxels
-                .evict_behind(sensor.x, sensor.y, radius, stale)
-                .map_err(|_| self.voxels_stopped())?;
-            if !far.is_empty() {
-                self.publish_map_points(at, world, &far)?;
-            }
+        let far = self.voxels.evicted().map_err(|_| self.voxels_stopped())?;
+        if !far.is_empty() {
+            self.publish_map_points(at, world, &far)?;
         }
         Ok(())
     }

@@ -1,8 +1,10 @@
-//! The voxel map on a thread of its own. It needs no other stage's state, so it takes each
-//! scan's points while this thread maps the grids; it only makes this thread wait when its
-//! evicted voxels are due to be written. It receives the scans in order, as before, so its
-//! output does not depend on timing.
+//! The voxel map on a thread of its own. It needs no other stage's state, so the thread pool
+//! hands it each scan's points as soon as it has registered them, and it evicts what is left
+//! behind every `every` scans by itself; the main thread only waits when an eviction's voxels
+//! are due to be written and the map has not got that far. It takes the scans in order,
+//! whatever order they arrive in, so its output does not depend on timing.
 
+use std::collections::BTreeMap;
 use std::sync::mpsc::{Receiver, SyncSender, channel, sync_channel};
 use std::thread::JoinHandle;
 
@@ -10,26 +12,29 @@ use crate::pointcloud::Point;
 use crate::voxel::VoxelMap;
 
 enum Job {
-    /// A scan's world-frame points within `range` of `(x, y)`.
+    /// Scan `scan` (counted from 1)'s world-frame points, taken from `(x, y)`.
     Add {
+        scan: usize,
         points: Vec<Point>,
         x: f64,
         y: f64,
-        range: f64,
     },
-    /// [`VoxelMap::evict_behind`].
-    Evict {
-        x: f64,
-        y: f64,
-        radius: f64,
-        stale: u32,
-    },
-    /// [`VoxelMap::points`].
+    /// [`VoxelMap::points`], once every scan sent before is in.
     Rest,
 }
 
 /// Jobs the map may have waiting.
 const QUEUE: usize = 4;
+
+/// How the voxel cloud is made: returns within `range` (horizontally) of the sensor enter it;
+/// after every `every`-th scan, the voxels more than `range` from it and not seen in the last
+/// `every` scans are evicted.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct VoxelParams {
+    pub(crate) size: f64,
+    pub(crate) range: f64,
+    pub(crate) every: usize,
+}
 
 /// A [`VoxelMap`] on its own thread.
 pub(crate) struct VoxelWorker {
@@ -39,100 +44,91 @@ pub(crate) struct VoxelWorker {
     thread: Option<JoinHandle<()>>,
 }
 
+/// Hands scans to a [`VoxelWorker`] from any thread.
+#[derive(Clone)]
+pub(crate) struct VoxelFeed {
+    jobs: Option<SyncSender<Job>>,
+}
+
 /// The voxel thread stopped (it panicked).
 #[derive(Debug)]
 pub(crate) struct Stopped;
 
+/// The map's side: takes the scans in order, evicts after every `every`-th, and answers.
+fn serve(
+    params: VoxelParams,
+    inbox: Receiver<Job>,
+    results: std::sync::mpsc::Sender<Vec<Point>>,
+    spent: std::sync::mpsc::Sender<Vec<Point>>,
+) {
+    let every = params.every.max(1);
+    let mut map = VoxelMap::new(params.size);
+    let mut early = BTreeMap::new();
+    let mut next = 1;
+    for job in inbox {
+        match job {
+            Job::Add { scan, points, x, y } => {
+                early.insert(scan, (points, x, y));
+                while let Some((points, x, y)) = early.remove(&next) {
+                    map.add_near(&points, x, y, params.range);
+                    let _ = spent.send(points);
+                    if next.is_multiple_of(every) {
+                        let behind = map.evict_behind(x, y, params.range, params.every as u32);
+                        if results.send(behind).is_err() {
+                            return;
+                        }
+                    }
+                    next += 1;
+                }
+            }
+            Job::Rest => {
+                if results.send(map.points()).is_err() {
+                    return;
+                }
+            }
+        }
+    }
+}
+
 impl VoxelWorker {
-    /// Starts a map of `size`-metre voxels.
-    pub(crate) fn new(size: f64) -> Self {
-        // Bounded: a map slower than the scans holds the main thread back instead of queueing
-        // their points without limit (`--map-every` can be large).
+    /// Starts a map.
+    pub(crate) fn new(params: VoxelParams) -> Self {
+        // Bounded: a map slower than the scans holds the pool back instead of queueing their
+        // points without limit (`--map-every` can be large).
         let (jobs, inbox) = sync_channel::<Job>(QUEUE);
         let (results, outbox) = channel();
         let (spent, returned) = channel();
         let thread = std::thread::Builder::new()
             .name("voxels".into())
-            .spawn(move || {
-                let mut map = VoxelMap::new(size);
-                for job in inbox {
-                    let sent = match job {
-                        Job::Add {
-                            points,
-                            x,
-                            y,
-                            range,
-                        } => {
-                            map.add_near(&points, x, y, range);
-                            spent.send(points)
-                        }
-                        Job::Evict {
-                            x,
-                            y,
-                            radius,
-                            stale,
-                        } => results.send(map.evict_behind(x, y, radius, stale)),
-                        Job::Rest => results.send(map.points()),
-                    };
-                    if sent.is_err() {
-                        return;
-                    }
-                }
-            })
+            .spawn(move || serve(params, inbox, results, spent))
             .ok();
         VoxelWorker {
-            jobs: Some(jobs),
+            jobs: thread.is_some().then_some(jobs),
             results: outbox,
             spent: returned,
             thread,
         }
     }
 
-    fn send(&self, job: Job) -> Result<(), Stopped> {
-        match (&self.jobs, &self.thread) {
-            (Some(jobs), Some(_)) => jobs.send(job).map_err(|_| Stopped),
-            _ => Err(Stopped),
+    /// A handle that adds scans from another thread.
+    pub(crate) fn feed(&self) -> VoxelFeed {
+        VoxelFeed {
+            jobs: self.jobs.clone(),
         }
     }
 
-    /// Adds a scan's points within `range` (horizontally) of `(x, y)`; returns at once unless
-    /// the map is [`QUEUE`] jobs behind.
-    pub(crate) fn add_near(
-        &self,
-        points: Vec<Point>,
-        x: f64,
-        y: f64,
-        range: f64,
-    ) -> Result<(), Stopped> {
-        self.send(Job::Add {
-            points,
-            x,
-            y,
-            range,
-        })
-    }
-
-    /// [`VoxelMap::evict_behind`], once the scans sent before are in.
-    pub(crate) fn evict_behind(
-        &self,
-        x: f64,
-        y: f64,
-        radius: f64,
-        stale: u32,
-    ) -> Result<Vec<Point>, Stopped> {
-        self.send(Job::Evict {
-            x,
-            y,
-            radius,
-            stale,
-        })?;
+    /// The voxels evicted after the next `every`-th scan, once the map has taken it in.
+    pub(crate) fn evicted(&self) -> Result<Vec<Point>, Stopped> {
         self.results.recv().map_err(|_| Stopped)
     }
 
     /// Asks for [`VoxelMap::points`] once the scans sent before are in; [`Self::points`]
     /// collects them, so that this thread can work in between.
     pub(crate) fn request_points(&self) -> Result<(), Stopped> {
-        self.send(Job::Rest)
+        match &self.jobs {
+            Some(jobs) => jobs.send(Job::Rest).map_err(|_| Stopped),
+            None => Err(Stopped),
+        }
     }
 
     /// The points asked for by [`Self::request_points`].
@@ -143,6 +139,17 @@ impl VoxelWorker {
     /// A point buffer the map is done with, if one is back.
     pub(crate) fn spent(&self) -> Option<Vec<Point>> {
         self.spent.try_recv().ok()
+    }
+}
+
+impl VoxelFeed {
+    /// Adds scan `scan` (counted from 1: every scan once, in any order)'s points, taken from
+    /// `(x, y)`; returns at once unless the map is [`QUEUE`] jobs behind. A map that stopped
+    /// drops them: the main thread learns it when it next asks for voxels.
+    pub(crate) fn add(&self, scan: usize, points: Vec<Point>, x: f64, y: f64) {
+        if let Some(jobs) = &self.jobs {
+            let _ = jobs.send(Job::Add { scan, points, x, y });
+        }
     }
 }
 
@@ -160,8 +167,8 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_worker_gives_what_the_map_gives() {
-        let scans: Vec<Vec<Point>> = (0..5)
+    fn the_worker_gives_what_the_map_gives_whatever_order_the_scans_come_in() {
+        let scans: Vec<Vec<Point>> = (0..12)
             .map(|s| {
                 (0..200)
                     .map(|i| {
@@ -175,21 +182,36 @@ mod tests {
                     .collect()
             })
             .collect();
+        let at = |s: usize| 10.0 * s as f64;
+        let params = VoxelParams {
+            size: 0.5,
+            range: 20.0,
+            every: 3,
+        };
         let mut map = VoxelMap::new(0.5);
-        let worker = VoxelWorker::new(0.5);
-        let (mut direct, mut threaded) = (Vec::new(), Vec::new());
+        let mut direct = Vec::new();
         for (s, points) in scans.iter().enumerate() {
-            map.add_near(points, 10.0 * s as f64, 0.0, 30.0);
-            worker
-                .add_near(points.clone(), 10.0 * s as f64, 0.0, 30.0)
-                .unwrap();
-            direct.push(map.evict_behind(10.0 * s as f64, 0.0, 20.0, 1));
-            threaded.push(worker.evict_behind(10.0 * s as f64, 0.0, 20.0, 1).unwrap());
+            map.add_near(points, at(s), 0.0, 20.0);
+            if (s + 1) % 3 == 0 {
+                direct.push(map.evict_behind(at(s), 0.0, 20.0, 3));
+            }
         }
         assert!(
-            direct.iter().any(|e| !e.is_empty()),
+            direct.iter().filter(|e| !e.is_empty()).count() > 1,
             "something was evicted"
         );
+
+        let worker = VoxelWorker::new(params);
+        // Each scan from a thread of its own, the later ones started first.
+        std::thread::scope(|scope| {
+            for s in (0..scans.len()).rev() {
+                let (feed, points) = (worker.feed(), scans[s].clone());
+                scope.spawn(move || feed.add(s + 1, points, at(s), 0.0));
+            }
+        });
+        let threaded: Vec<_> = (0..direct.len())
+            .map(|_| worker.evicted().unwrap())
+            .collect();
         assert_eq!(direct, threaded);
         worker.request_points().unwrap();
         assert_eq!(map.points(), worker.points().unwrap());
