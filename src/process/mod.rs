@@ -10,8 +10,9 @@
 //!
 //! Registering, encoding the registered cloud and the scan's own evidence need no other scan:
 //! they run on the thread pool, up to four scans ahead. The map and the windows then take the
-//! scans in order on this thread, and the voxel cloud takes them in order on a thread of its
-//! own (`voxel_worker`), so the output does not depend on timing.
+//! scans in order on this thread; the pool hands each scan's points to the voxel cloud's own
+//! thread (`voxel_worker`), which takes them in order whatever order they arrive in, so the
+//! output does not depend on timing.
 
 mod mapper;
 mod pictures;
