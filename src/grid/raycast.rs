@@ -647,6 +647,7 @@ pub fn scan_evidence(
         // Rays into the same end cell walk the same cells; one walk serves each run of their
         // end heights with no gap wider than the band (so that, at any point of the walk, the
         // run's heights there leave no gap the band could fall into unseen).
+        // About 10k walks for a KITTI-size scan.
         let mut walks: Vec<(usize, f32, f32)> = Vec::with_capacity(1 << 14);
         // Taken out of the table now: while this thread waits for the walks below, it may
         // run another scan's evidence, which reuses the table.
@@ -731,6 +732,7 @@ pub fn scan_evidence(
     } else {
         marks
     };
+
     // End cells: ground returns are misses, obstacle returns hits, and hits win.
     for (index, mark) in end_marks {
         marks[index as usize] = mark;

@@ -5,7 +5,7 @@
 //! whatever order they arrive in, so its output does not depend on timing.
 
 use std::collections::BTreeMap;
-use std::sync::mpsc::{Receiver, SyncSender, channel, sync_channel};
+use std::sync::mpsc::{Receiver, Sender, SyncSender, channel, sync_channel};
 use std::thread::JoinHandle;
 
 use crate::pointcloud::Point;
@@ -58,8 +58,8 @@ pub(crate) struct Stopped;
 fn serve(
     params: VoxelParams,
     inbox: Receiver<Job>,
-    results: std::sync::mpsc::Sender<Vec<Point>>,
-    spent: std::sync::mpsc::Sender<Vec<Point>>,
+    results: Sender<Vec<Point>>,
+    spent: Sender<Vec<Point>>,
 ) {
     let every = params.every.max(1);
     let mut map = VoxelMap::new(params.size);
