@@ -221,8 +221,7 @@ fn prepare(
     bytes.reserve_exact(points.len() * 16 + 256);
     let registered = ros2::cdr::encode_into(&message, &mut bytes).map(|()| bytes);
     let (count, kept) = (points.len(), voxels.keep.then(|| points.clone()));
-    let at = world_from_sensor.translation.vector;
-    voxels.feed.add(voxels.scan, points, at.x, at.y);
+    voxels.feed.add(voxels.scan, points, sensor.x, sensor.y);
     Prepared {
         points: kept,
         count,
@@ -833,11 +832,10 @@ impl Run<'_> {
         let registered = registered?;
         self.write_scan(&scan.at, &registered, grids)?;
         self.buffers.recycle(registered);
-        let every = self.params.map_every.max(1);
-        if self.scans.is_multiple_of(every) {
+        if self.voxels.evicts_after(self.scans) {
             self.publish_voxels_behind(&scan.at, &scan.world)?;
         }
-        if is_map_scan(self.scans, every) {
+        if is_map_scan(self.scans, self.params.map_every.max(1)) {
             self.publish_map(&scan.at, &scan.world)?;
         }
         self.last_scan = Some(scan.at);

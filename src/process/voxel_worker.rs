@@ -36,8 +36,16 @@ pub(crate) struct VoxelParams {
     pub(crate) every: usize,
 }
 
+impl VoxelParams {
+    /// Whether the map evicts after its `scan`-th scan (counted from 1).
+    pub(crate) fn evicts_after(&self, scan: usize) -> bool {
+        scan.is_multiple_of(self.every.max(1))
+    }
+}
+
 /// A [`VoxelMap`] on its own thread.
 pub(crate) struct VoxelWorker {
+    params: VoxelParams,
     jobs: Option<SyncSender<Job>>,
     results: Receiver<Vec<Point>>,
     spent: Receiver<Vec<Point>>,
@@ -61,7 +69,6 @@ fn serve(
     results: Sender<Vec<Point>>,
     spent: Sender<Vec<Point>>,
 ) {
-    let every = params.every.max(1);
     let mut map = VoxelMap::new(params.size);
     let mut early = BTreeMap::new();
     let mut next = 1;
@@ -72,7 +79,7 @@ fn serve(
                 while let Some((points, x, y)) = early.remove(&next) {
                     map.add_near(&points, x, y, params.range);
                     let _ = spent.send(points);
-                    if next.is_multiple_of(every) {
+                    if params.evicts_after(next) {
                         let behind = map.evict_behind(x, y, params.range, params.every as u32);
                         if results.send(behind).is_err() {
                             return;
@@ -103,6 +110,7 @@ impl VoxelWorker {
             .spawn(move || serve(params, inbox, results, spent))
             .ok();
         VoxelWorker {
+            params,
             jobs: thread.is_some().then_some(jobs),
             results: outbox,
             spent: returned,
@@ -115,6 +123,11 @@ impl VoxelWorker {
         VoxelFeed {
             jobs: self.jobs.clone(),
         }
+    }
+
+    /// Whether the map evicts after its `scan`-th scan: [`Self::evicted`] then has voxels.
+    pub(crate) fn evicts_after(&self, scan: usize) -> bool {
+        self.params.evicts_after(scan)
     }
 
     /// The voxels evicted after the next `every`-th scan, once the map has taken it in.
