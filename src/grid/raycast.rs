@@ -13,6 +13,7 @@
 
 use rayon::prelude::*;
 
+use super::walk::{Segment, Walk, clear_all};
 use super::{Cell, GridWindow, UNKNOWN, cell_of};
 use crate::grid::logodds::LogOdds;
 use crate::math::Point3;
@@ -370,43 +371,10 @@ fn walk_stretch(z0: f32, z_lo: f32, z_hi: f32, band: (f32, f32)) -> Option<(f32,
     Some((t0, t1))
 }
 
-/// Rays from the sensor `(su, sv)` at height `z0` to the end cell centre `(eu, ev)` at heights
-/// `z0 + dz_lo ..= z0 + dz_hi`, in window cell units.
-#[derive(Debug, Clone, Copy)]
-struct Segment {
-    su: f64,
-    sv: f64,
-    eu: f64,
-    ev: f64,
-    z0: f32,
-    dz_lo: f32,
-    dz_hi: f32,
-}
-
-impl Segment {
-    /// From the sensor at `(su, sv, z0)` to end heights `z_lo..=z_hi` over `(eu, ev)`.
-    fn new(sensor: (f64, f64, f32), (eu, ev): (f64, f64), z_lo: f32, z_hi: f32) -> Segment {
-        let (su, sv, z0) = sensor;
-        Segment {
-            su,
-            sv,
-            eu,
-            ev,
-            z0,
-            dz_lo: z_lo - z0,
-            dz_hi: z_hi - z0,
-        }
-    }
-}
-
 /// Marks [`MISS`] in each cell the rays cross between parameters `t0` and `t1` (excluding their
 /// end cell) where, at the middle of the cell's crossing, the height of one of them above that
-/// cell's ground is within `band`.
-///
-/// A grid walk (Amanatides & Woo) written without data-dependent branches in its loop: which
-/// axis steps next is a coin toss for a diagonal ray, so the step is selected, not branched on.
-/// The walk makes exactly the steps from the start cell to the end cell, so it stays inside the
-/// rectangle the two span.
+/// cell's ground is within `band`: one [`Walk`], as [`scan_evidence`] makes them.
+#[cfg(test)]
 fn clear_along(
     ray: &Segment,
     t0: f64,
@@ -416,74 +384,8 @@ fn clear_along(
     window: &GridWindow,
     marks: &mut [u8],
 ) {
-    let (du, dv) = (ray.eu - ray.su, ray.ev - ray.sv);
-    let (i, j) = (
-        (ray.su + t0 * du).floor() as i64,
-        (ray.sv + t0 * dv).floor() as i64,
-    );
-    let (ie, je) = (ray.eu.floor() as i64, ray.ev.floor() as i64);
-    let (w, h) = (window.width as i64, window.height as i64);
-    let inside = |i: i64, j: i64| i >= 0 && j >= 0 && i < w && j < h;
-    if !inside(i, j) || !inside(ie, je) {
-        return;
-    }
-    let axis = |c: i64, end: i64, o: f64, d: f64, stride: i64| {
-        let steps = (end - c).abs();
-        if steps == 0 || d == 0.0 {
-            return (0, f64::INFINITY, f64::INFINITY, 0);
-        }
-        let up = end > c;
-        let boundary = ((c + up as i64) as f64 - o) / d;
-        (
-            steps,
-            boundary,
-            1.0 / d.abs(),
-            if up { stride } else { -stride },
-        )
-    };
-    let (mut ni, mut t_i, dt_i, step_i) = axis(i, ie, ray.su, du, 1);
-    let (mut nj, mut t_j, dt_j, step_j) = axis(j, je, ray.sv, dv, w);
-    let mut k = j * w + i;
-    // Where the ray enters the first cell, which may be before `t0`: each cell is judged at
-    // the middle of its whole crossing, wherever the walk starts.
-    let behind = |c: i64, o: f64, d: f64| {
-        if d > 0.0 {
-            (c as f64 - o) / d
-        } else if d < 0.0 {
-            ((c + 1) as f64 - o) / d
-        } else {
-            f64::NEG_INFINITY
-        }
-    };
-    let mut t_enter = behind(i, ray.su, du).max(behind(j, ray.sv, dv)).max(0.0);
-    for _ in 0..ni + nj {
-        if t_enter >= t1 {
-            return;
-        }
-        let exit = t_i.min(t_j);
-        let t_mid = 0.5 * (t_enter + exit.min(1.0));
-        let z = ray.z0 - ground[k as usize];
-        let (low, high) = (z + t_mid as f32 * ray.dz_lo, z + t_mid as f32 * ray.dz_hi);
-        marks[k as usize] |= (high >= band.0 && low <= band.1) as u8 * MISS;
-        let along_i = t_i < t_j;
-        t_enter = exit;
-        k += if along_i { step_i } else { step_j };
-        ni -= along_i as i64;
-        nj -= !along_i as i64;
-        t_i = if !along_i {
-            t_i
-        } else if ni == 0 {
-            f64::INFINITY
-        } else {
-            t_i + dt_i
-        };
-        t_j = if along_i {
-            t_j
-        } else if nj == 0 {
-            f64::INFINITY
-        } else {
-            t_j + dt_j
-        };
+    if let Some(walk) = Walk::start(ray, t0, t1, window) {
+        walk.finish(band, ground, marks);
     }
 }
 
@@ -692,7 +594,7 @@ pub fn scan_evidence(
         .par_chunks(chunk)
         .map(|walks| {
             let mut marks = vec![0u8; window.len()];
-            for &(index, z_lo, z_hi) in walks {
+            let starts = walks.iter().filter_map(|&(index, z_lo, z_hi)| {
                 let end_cell = window.cell(index);
                 let (eu, ev) = (
                     (end_cell.0 - window.origin.0) as f64 + 0.5,
@@ -702,20 +604,11 @@ pub fn scan_evidence(
                 // its wedge is walked; each cell then checks its own ground.
                 let sector = sector_of(eu - su, ev - sv);
                 let band_here = (sectors.lo[sector] + h_min, sectors.hi[sector] + clear_max);
-                let Some((t0, t1)) = walk_stretch(sz, z_lo, z_hi, band_here) else {
-                    continue;
-                };
+                let (t0, t1) = walk_stretch(sz, z_lo, z_hi, band_here)?;
                 let ray = Segment::new((su, sv, sz), (eu, ev), z_lo, z_hi);
-                clear_along(
-                    &ray,
-                    t0 as f64,
-                    t1 as f64,
-                    &band,
-                    &ground_cells,
-                    window,
-                    &mut marks,
-                );
-            }
+                Walk::start(&ray, t0 as f64, t1 as f64, window)
+            });
+            clear_all(starts, &band, &ground_cells, &mut marks);
             marks
         })
         .reduce(
