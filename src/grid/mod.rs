@@ -6,6 +6,7 @@ pub mod height_count;
 pub mod logodds;
 pub mod map;
 pub mod raycast;
+mod returns;
 mod walk;
 pub mod window;
 

@@ -13,6 +13,7 @@
 
 use rayon::prelude::*;
 
+use super::returns::EndRule;
 use super::walk::{Segment, Walk, clear_all};
 use super::{Cell, GridWindow, UNKNOWN, cell_of};
 use crate::grid::logodds::LogOdds;
@@ -391,7 +392,7 @@ fn clear_along(
 
 /// What a deduplicated ray does at its end.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
-enum End {
+pub(super) enum End {
     /// Past the range limit, or an overhang: only clears on the way.
     Nothing = 0,
     Ground = 1,
@@ -513,39 +514,21 @@ pub fn scan_evidence(
     let ground_cells = ground_at.cells();
     // Deduplicate: per end cell, the set of end height steps and the kinds of end, in a table
     // over the window that each scan leaves clean for the next.
-    let (max_r2, inv_step) = (max_range * max_range, 1.0 / params.height_step);
+    let inv_step = 1.0 / params.height_step;
     let step = params.height_step as f32;
     let (walks, end_marks) = END_CELLS.with_borrow_mut(|ends| {
         ends.reset(window.len(), (sensor.z * inv_step).round() as i64);
-        for p in points {
-            let (dx, dy) = (p[0] as f64 - sensor.x, p[1] as f64 - sensor.y);
-            let r2 = dx * dx + dy * dy;
-            let (x, y, z, truncated) = if r2 > max_r2 {
-                let f = max_range / r2.sqrt();
-                let z = sensor.z + (p[2] as f64 - sensor.z) * f;
-                (sensor.x + dx * f, sensor.y + dy * f, z, true)
-            } else {
-                (p[0] as f64, p[1] as f64, p[2] as f64, false)
-            };
-            let Some((i, j)) = window.local(cell_of(x, y, res)) else {
-                continue;
-            };
-            let index = j * window.width + i;
-            let end = if truncated {
-                End::Nothing
-            } else {
-                let above = p[2] - ground_at.at(i, j);
-                if above < h_min {
-                    End::Ground
-                } else if above <= h_max {
-                    End::Obstacle
-                } else {
-                    End::Nothing
-                }
-            };
-            let zq = ((z * inv_step).round() as i64).clamp(-(1 << 20), 1 << 20);
-            ends.add(index, zq, end);
-        }
+        let rule = EndRule {
+            sensor: (sensor.x, sensor.y, sensor.z),
+            max_range,
+            window: *window,
+            inv_step,
+            obstacle_min: h_min,
+            obstacle_max: h_max,
+        };
+        rule.for_each_end(points, &ground_cells, |index, zq, end| {
+            ends.add(index, zq, end)
+        });
         // Rays into the same end cell walk the same cells; one walk serves each run of their
         // end heights with no gap wider than the band (so that, at any point of the walk, the
         // run's heights there leave no gap the band could fall into unseen).

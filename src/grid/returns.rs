@@ -1,0 +1,287 @@
+//! Where each return of a scan ends, for ray casting: its cell on the window, its height step
+//! and what it does there. A scan has about 125k returns and each is worked out alone, so on
+//! x86-64 with AVX2 four go through at once, in the lanes of vector registers; elsewhere, one
+//! at a time. Both make the same arithmetic on each return, so they give the same ends.
+
+use super::raycast::End;
+use super::{GridWindow, cell_of};
+use crate::pointcloud::Point;
+
+/// What places a return's end: the sensor, how far rays go, the window, the height steps and
+/// the heights above the ground that class an end.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct EndRule {
+    pub(super) sensor: (f64, f64, f64),
+    /// Returns further than this (horizontally) are cut back to it, and end in nothing.
+    pub(super) max_range: f64,
+    pub(super) window: GridWindow,
+    /// 1 / the height step.
+    pub(super) inv_step: f64,
+    /// Below this above the ground, an end is ground; up to `obstacle_max`, an obstacle.
+    pub(super) obstacle_min: f32,
+    pub(super) obstacle_max: f32,
+}
+
+/// Height steps are clamped to this many either side of 0.
+const MAX_STEP: i64 = 1 << 20;
+
+impl EndRule {
+    /// The end of the return `p`, with `ground` the ground under each window cell: its
+    /// cell's index, its height step and its kind; `None` outside the window.
+    #[inline(always)]
+    fn end_of(&self, p: &Point, ground: &[f32]) -> Option<(usize, i64, End)> {
+        let (sx, sy, sz) = self.sensor;
+        let (dx, dy) = (p[0] as f64 - sx, p[1] as f64 - sy);
+        let r2 = dx * dx + dy * dy;
+        let (x, y, z, truncated) = if r2 > self.max_range * self.max_range {
+            let f = self.max_range / r2.sqrt();
+            let z = sz + (p[2] as f64 - sz) * f;
+            (sx + dx * f, sy + dy * f, z, true)
+        } else {
+            (p[0] as f64, p[1] as f64, p[2] as f64, false)
+        };
+        let (i, j) = self.window.local(cell_of(x, y, self.window.resolution))?;
+        let index = j * self.window.width + i;
+        let end = if truncated {
+            End::Nothing
+        } else {
+            let above = p[2] - ground[index];
+            if above < self.obstacle_min {
+                End::Ground
+            } else if above <= self.obstacle_max {
+                End::Obstacle
+            } else {
+                End::Nothing
+            }
+        };
+        let zq = ((z * self.inv_step).round() as i64).clamp(-MAX_STEP, MAX_STEP);
+        Some((index, zq, end))
+    }
+
+    /// Calls `f(index, step, end)` with the end of each of `points` in the window, in order
+    /// ([`Self::end_of`]); `ground` is the ground under each window cell.
+    pub(super) fn for_each_end(
+        &self,
+        points: &[Point],
+        ground: &[f32],
+        mut f: impl FnMut(usize, i64, End),
+    ) {
+        assert_eq!(ground.len(), self.window.len(), "ground for every cell");
+        let mut rest = points;
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") && self.fits_lanes() {
+            // SAFETY: the CPU has AVX2, checked just above.
+            rest = unsafe { lanes::for_each_end(self, points, ground, &mut f) };
+        }
+        for p in rest {
+            if let Some((index, zq, end)) = self.end_of(p, ground) {
+                f(index, zq, end);
+            }
+        }
+    }
+
+    /// Whether every cell a return can end in, and the window's corner, are within 32-bit
+    /// cell numbers, as the lanes count cells.
+    fn fits_lanes(&self) -> bool {
+        let res = self.window.resolution;
+        let reach = (self.sensor.0.abs().max(self.sensor.1.abs()) + self.max_range) / res;
+        let (w, h) = (self.window.width as i64, self.window.height as i64);
+        let corner = self.window.origin.0.abs().max(self.window.origin.1.abs()) + w.max(h);
+        reach < (1u64 << 30) as f64 && corner < 1 << 30 && w * h < 1 << 31
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod lanes {
+    //! Four returns at a time with [`EndRule::end_of`]'s arithmetic lane by lane: the same
+    //! operations in the same order (no fused multiply-add), so the same results.
+
+    use std::arch::x86_64::*;
+
+    use super::{End, EndRule, MAX_STEP};
+    use crate::pointcloud::Point;
+
+    /// [`EndRule::for_each_end`] for the returns in whole fours; returns the rest.
+    #[target_feature(enable = "avx2")]
+    pub(super) fn for_each_end<'p>(
+        rule: &EndRule,
+        points: &'p [Point],
+        ground: &[f32],
+        f: &mut impl FnMut(usize, i64, End),
+    ) -> &'p [Point] {
+        let (sx, sy, sz) = rule.sensor;
+        let (vsx, vsy, vsz) = (_mm256_set1_pd(sx), _mm256_set1_pd(sy), _mm256_set1_pd(sz));
+        let max_range = _mm256_set1_pd(rule.max_range);
+        let max_r2 = _mm256_set1_pd(rule.max_range * rule.max_range);
+        let res = _mm256_set1_pd(rule.window.resolution);
+        let inv_step = _mm256_set1_pd(rule.inv_step);
+        let origin = (
+            _mm_set1_epi32(rule.window.origin.0 as i32),
+            _mm_set1_epi32(rule.window.origin.1 as i32),
+        );
+        let (width, height) = (
+            _mm_set1_epi32(rule.window.width as i32),
+            _mm_set1_epi32(rule.window.height as i32),
+        );
+        let (obstacle_min, obstacle_max) = (
+            _mm_set1_ps(rule.obstacle_min),
+            _mm_set1_ps(rule.obstacle_max),
+        );
+        let (half, one) = (_mm256_set1_pd(0.5), _mm256_set1_pd(1.0));
+        let (lowest, highest) = (
+            _mm256_set1_pd(-MAX_STEP as f64),
+            _mm256_set1_pd(MAX_STEP as f64),
+        );
+        let sign = _mm256_set1_pd(-0.0);
+        let (fours, rest) = points.as_chunks::<4>();
+        for four in fours {
+            // SAFETY: each point is 4 f32, read unaligned.
+            let [a, b, c, d] = four.each_ref().map(|p| unsafe { _mm_loadu_ps(p.as_ptr()) });
+            let (ab_lo, cd_lo) = (_mm_unpacklo_ps(a, b), _mm_unpacklo_ps(c, d));
+            let (ab_hi, cd_hi) = (_mm_unpackhi_ps(a, b), _mm_unpackhi_ps(c, d));
+            let (xs, ys, zs) = (
+                _mm_movelh_ps(ab_lo, cd_lo),
+                _mm_movehl_ps(cd_lo, ab_lo),
+                _mm_movelh_ps(ab_hi, cd_hi),
+            );
+            let (x, y, z) = (
+                _mm256_cvtps_pd(xs),
+                _mm256_cvtps_pd(ys),
+                _mm256_cvtps_pd(zs),
+            );
+            let (dx, dy) = (_mm256_sub_pd(x, vsx), _mm256_sub_pd(y, vsy));
+            let r2 = _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy));
+            let truncated = _mm256_cmp_pd::<_CMP_GT_OQ>(r2, max_r2);
+            let cut_bits = _mm256_movemask_pd(truncated);
+            // Most returns are in range: the square root and division only where one is not.
+            let (x, y, z) = if cut_bits == 0 {
+                (x, y, z)
+            } else {
+                let cut = _mm256_div_pd(max_range, _mm256_sqrt_pd(r2));
+                let z_cut = _mm256_add_pd(vsz, _mm256_mul_pd(_mm256_sub_pd(z, vsz), cut));
+                (
+                    _mm256_blendv_pd(x, _mm256_add_pd(vsx, _mm256_mul_pd(dx, cut)), truncated),
+                    _mm256_blendv_pd(y, _mm256_add_pd(vsy, _mm256_mul_pd(dy, cut)), truncated),
+                    _mm256_blendv_pd(z, z_cut, truncated),
+                )
+            };
+            let i = _mm_sub_epi32(
+                _mm256_cvttpd_epi32(_mm256_floor_pd(_mm256_div_pd(x, res))),
+                origin.0,
+            );
+            let j = _mm_sub_epi32(
+                _mm256_cvttpd_epi32(_mm256_floor_pd(_mm256_div_pd(y, res))),
+                origin.1,
+            );
+            let minus_one = _mm_set1_epi32(-1);
+            let inside = _mm_and_si128(
+                _mm_and_si128(_mm_cmpgt_epi32(i, minus_one), _mm_cmpgt_epi32(width, i)),
+                _mm_and_si128(_mm_cmpgt_epi32(j, minus_one), _mm_cmpgt_epi32(height, j)),
+            );
+            let inside_bits = _mm_movemask_ps(_mm_castsi128_ps(inside));
+            if inside_bits == 0 {
+                continue;
+            }
+            let index = _mm_add_epi32(_mm_mullo_epi32(j, width), i);
+            // SAFETY: only the lanes inside the window are read, and their index is below
+            // width × height, the length of `ground` (asserted by the caller).
+            let under = unsafe {
+                _mm_mask_i32gather_ps::<4>(
+                    _mm_setzero_ps(),
+                    ground.as_ptr(),
+                    index,
+                    _mm_castsi128_ps(inside),
+                )
+            };
+            let above = _mm_sub_ps(zs, under);
+            let low = _mm_movemask_ps(_mm_cmplt_ps(above, obstacle_min));
+            let mid = _mm_movemask_ps(_mm_cmple_ps(above, obstacle_max));
+            // Rounded half away from zero, as `f64::round`: the integer part, and one more
+            // away from zero where the fraction is a half or more.
+            let r = _mm256_mul_pd(z, inv_step);
+            let whole = _mm256_round_pd::<{ _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC }>(r);
+            let fraction = _mm256_andnot_pd(sign, _mm256_sub_pd(r, whole));
+            let away = _mm256_cmp_pd::<_CMP_GE_OQ>(fraction, half);
+            let step = _mm256_and_pd(away, _mm256_or_pd(one, _mm256_and_pd(sign, r)));
+            let rounded = _mm256_add_pd(whole, step);
+            let zq = _mm256_cvttpd_epi32(_mm256_min_pd(_mm256_max_pd(rounded, lowest), highest));
+            let (mut at, mut steps) = ([0i32; 4], [0i32; 4]);
+            // SAFETY: each array is 16 bytes, written unaligned.
+            unsafe {
+                _mm_storeu_si128(at.as_mut_ptr().cast(), index);
+                _mm_storeu_si128(steps.as_mut_ptr().cast(), zq);
+            }
+            for l in 0..4 {
+                if inside_bits >> l & 1 == 1 {
+                    let end = if cut_bits >> l & 1 == 1 {
+                        End::Nothing
+                    } else if low >> l & 1 == 1 {
+                        End::Ground
+                    } else if mid >> l & 1 == 1 {
+                        End::Obstacle
+                    } else {
+                        End::Nothing
+                    };
+                    f(at[l] as usize, steps[l] as i64, end);
+                }
+            }
+        }
+        rest
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Returns near and far, on cell and height-step boundaries and between them, in and out
+    /// of the window: the same ends four at a time (where the CPU can) as one by one.
+    #[test]
+    fn ends_four_at_a_time_are_the_ends_one_by_one() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let window = GridWindow::spanning((-200, -150), (199, 249), 0.2);
+        let rule = EndRule {
+            sensor: (0.3, 10.1, 1.73),
+            max_range: 40.0,
+            window,
+            inv_step: 4.0,
+            obstacle_min: 0.3,
+            obstacle_max: 2.0,
+        };
+        let ground: Vec<f32> = (0..window.len())
+            .map(|_| rng.random_range(-0.3f32..0.3))
+            .collect();
+        let mut points: Vec<Point> = (0..4003)
+            .map(|k| {
+                let spread = if k % 3 == 0 { 80.0 } else { 30.0 };
+                let mut c = |s: f32| rng.random_range(-s..s);
+                [c(spread), 10.0 + c(spread), c(4.0), 0.5]
+            })
+            .collect();
+        // Exactly on cell boundaries and half height steps (the rounding's ties), either sign.
+        for k in 0..400 {
+            let (a, b) = ((k as f32 - 200.0) * 0.2, (k % 7) as f32 * 0.125 - 0.5);
+            points.push([a, 10.0 + a * 0.5, b, 1.0]);
+            points.push([-a, 10.0 - a, -b, 1.0]);
+        }
+        let one_by_one: Vec<_> = points
+            .iter()
+            .filter_map(|p| rule.end_of(p, &ground))
+            .collect();
+        let mut together = Vec::new();
+        rule.for_each_end(&points, &ground, |index, zq, end| {
+            together.push((index, zq, end))
+        });
+        assert_eq!(together, one_by_one);
+        let kinds = |e: End| one_by_one.iter().filter(|t| t.2 == e).count();
+        assert!(
+            kinds(End::Ground) > 100 && kinds(End::Obstacle) > 100 && kinds(End::Nothing) > 100,
+            "every kind of end: {} {} {}",
+            kinds(End::Ground),
+            kinds(End::Obstacle),
+            kinds(End::Nothing)
+        );
+        assert!(one_by_one.len() < points.len(), "some outside the window");
+    }
+}
