@@ -13,7 +13,7 @@
 
 use rayon::prelude::*;
 
-use super::returns::EndRule;
+use super::returns::{Coarse, EndRule};
 use super::walk::{Segment, Walk, clear_all};
 use super::{Cell, GridWindow, UNKNOWN, cell_of};
 use crate::grid::logodds::LogOdds;
@@ -115,22 +115,13 @@ impl Ground {
         let span = |n: usize| (n as f64 * window.resolution / resolution).ceil() as usize + 1;
         let (width, height) = (span(window.width), span(window.height));
         let mut lowest = vec![f32::INFINITY; width * height];
-        let inv = 1.0 / resolution;
-        let index = |x: f64, y: f64| {
-            let (i, j) = (
-                (x * inv).floor() as i64 - lo.0,
-                (y * inv).floor() as i64 - lo.1,
-            );
-            (i >= 0 && j >= 0 && (i as usize) < width && (j as usize) < height)
-                .then(|| j as usize * width + i as usize)
+        let grid = Coarse {
+            inv: 1.0 / resolution,
+            origin: lo,
+            width,
+            height,
         };
-        for p in points {
-            if let Some(k) = index(p[0] as f64, p[1] as f64)
-                && p[2] < lowest[k]
-            {
-                lowest[k] = p[2];
-            }
-        }
+        grid.lower(points, &mut lowest);
         // The lowest within `radius` cells: along rows, then along columns, which is the
         // lowest over the square.
         let r = params.ground_radius;

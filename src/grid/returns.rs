@@ -1,7 +1,8 @@
-//! Where each return of a scan ends, for ray casting: its cell on the window, its height step
-//! and what it does there. A scan has about 125k returns and each is worked out alone, so on
-//! x86-64 with AVX2 four go through at once, in the lanes of vector registers; elsewhere, one
-//! at a time. Both make the same arithmetic on each return, so they give the same ends.
+//! Where each return of a scan falls, for ray casting: the lowest return on each cell of the
+//! ground's grid, and each return's end — its cell on the window, its height step and what it
+//! does there. A scan has about 125k returns and each is worked out alone, so on x86-64 with
+//! AVX2 four go through at once, in the lanes of vector registers; elsewhere, one at a time.
+//! Both make the same arithmetic on each return, so they give the same results.
 
 use super::raycast::End;
 use super::{GridWindow, cell_of};
@@ -91,6 +92,65 @@ impl EndRule {
     }
 }
 
+/// A grid of `width × height` cells of `1 / inv` metres from cell `origin` (in cells of the
+/// lattice through 0): the ground's.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Coarse {
+    pub(super) inv: f64,
+    pub(super) origin: (i64, i64),
+    pub(super) width: usize,
+    pub(super) height: usize,
+}
+
+impl Coarse {
+    /// The index of the cell under `(x, y)`, if on the grid.
+    #[inline(always)]
+    fn index(&self, x: f64, y: f64) -> Option<usize> {
+        let (i, j) = (
+            (x * self.inv).floor() as i64 - self.origin.0,
+            (y * self.inv).floor() as i64 - self.origin.1,
+        );
+        (i >= 0 && j >= 0 && (i as usize) < self.width && (j as usize) < self.height)
+            .then(|| j as usize * self.width + i as usize)
+    }
+
+    /// Lowers each of `lowest` (one per cell) to the lowest of `points` on its cell.
+    pub(super) fn lower(&self, points: &[Point], lowest: &mut [f32]) {
+        assert_eq!(
+            lowest.len(),
+            self.width * self.height,
+            "a height for every cell"
+        );
+        let mut rest = points;
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") && self.fits_lanes() {
+            // SAFETY: the CPU has AVX2, checked just above.
+            rest = unsafe { lanes::lower(self, points, lowest) };
+        }
+        for p in rest {
+            if let Some(k) = self.index(p[0] as f64, p[1] as f64) {
+                lower(&mut lowest[k], p[2]);
+            }
+        }
+    }
+
+    /// Whether the grid's cells are within 32-bit cell numbers, as the lanes count cells
+    /// (a point beyond them is off the grid either way).
+    fn fits_lanes(&self) -> bool {
+        let corner =
+            self.origin.0.abs().max(self.origin.1.abs()) + self.width.max(self.height) as i64;
+        corner < 1 << 30 && ((self.width * self.height) as u64) < 1 << 31
+    }
+}
+
+/// `*lowest = z` if `z` is lower.
+#[inline(always)]
+fn lower(lowest: &mut f32, z: f32) {
+    if z < *lowest {
+        *lowest = z;
+    }
+}
+
 #[cfg(target_arch = "x86_64")]
 mod lanes {
     //! Four returns at a time with [`EndRule::end_of`]'s arithmetic lane by lane: the same
@@ -98,8 +158,69 @@ mod lanes {
 
     use std::arch::x86_64::*;
 
-    use super::{End, EndRule, MAX_STEP};
+    use super::{Coarse, End, EndRule, MAX_STEP, lower as lower_one};
     use crate::pointcloud::Point;
+
+    /// Four points' x, y and z, each in a register.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn columns(four: &[Point; 4]) -> (__m128, __m128, __m128) {
+        // SAFETY: each point is 4 f32, read unaligned.
+        let [a, b, c, d] = four.each_ref().map(|p| unsafe { _mm_loadu_ps(p.as_ptr()) });
+        let (ab_lo, cd_lo) = (_mm_unpacklo_ps(a, b), _mm_unpacklo_ps(c, d));
+        let (ab_hi, cd_hi) = (_mm_unpackhi_ps(a, b), _mm_unpackhi_ps(c, d));
+        (
+            _mm_movelh_ps(ab_lo, cd_lo),
+            _mm_movehl_ps(cd_lo, ab_lo),
+            _mm_movelh_ps(ab_hi, cd_hi),
+        )
+    }
+
+    /// [`Coarse::lower`] for the points in whole fours; returns the rest.
+    #[target_feature(enable = "avx2")]
+    pub(super) fn lower<'p>(grid: &Coarse, points: &'p [Point], lowest: &mut [f32]) -> &'p [Point] {
+        let inv = _mm256_set1_pd(grid.inv);
+        let origin = (
+            _mm_set1_epi32(grid.origin.0 as i32),
+            _mm_set1_epi32(grid.origin.1 as i32),
+        );
+        let (width, height) = (
+            _mm_set1_epi32(grid.width as i32),
+            _mm_set1_epi32(grid.height as i32),
+        );
+        let minus_one = _mm_set1_epi32(-1);
+        let (fours, rest) = points.as_chunks::<4>();
+        for four in fours {
+            let (xs, ys, _) = columns(four);
+            // Out of 32-bit range, a cell number converts to i32::MIN, which is off the grid.
+            let cell = |v: __m128, o: __m128i| {
+                _mm_sub_epi32(
+                    _mm256_cvttpd_epi32(_mm256_floor_pd(_mm256_mul_pd(_mm256_cvtps_pd(v), inv))),
+                    o,
+                )
+            };
+            let (i, j) = (cell(xs, origin.0), cell(ys, origin.1));
+            let inside = _mm_and_si128(
+                _mm_and_si128(_mm_cmpgt_epi32(i, minus_one), _mm_cmpgt_epi32(width, i)),
+                _mm_and_si128(_mm_cmpgt_epi32(j, minus_one), _mm_cmpgt_epi32(height, j)),
+            );
+            let inside_bits = _mm_movemask_ps(_mm_castsi128_ps(inside));
+            let mut at = [0i32; 4];
+            // SAFETY: 16 bytes, written unaligned.
+            unsafe {
+                _mm_storeu_si128(
+                    at.as_mut_ptr().cast(),
+                    _mm_add_epi32(_mm_mullo_epi32(j, width), i),
+                )
+            };
+            for l in 0..4 {
+                if inside_bits >> l & 1 == 1 {
+                    lower_one(&mut lowest[at[l] as usize], four[l][2]);
+                }
+            }
+        }
+        rest
+    }
 
     /// [`EndRule::for_each_end`] for the returns in whole fours; returns the rest.
     #[target_feature(enable = "avx2")]
@@ -135,15 +256,7 @@ mod lanes {
         let sign = _mm256_set1_pd(-0.0);
         let (fours, rest) = points.as_chunks::<4>();
         for four in fours {
-            // SAFETY: each point is 4 f32, read unaligned.
-            let [a, b, c, d] = four.each_ref().map(|p| unsafe { _mm_loadu_ps(p.as_ptr()) });
-            let (ab_lo, cd_lo) = (_mm_unpacklo_ps(a, b), _mm_unpacklo_ps(c, d));
-            let (ab_hi, cd_hi) = (_mm_unpackhi_ps(a, b), _mm_unpackhi_ps(c, d));
-            let (xs, ys, zs) = (
-                _mm_movelh_ps(ab_lo, cd_lo),
-                _mm_movehl_ps(cd_lo, ab_lo),
-                _mm_movelh_ps(ab_hi, cd_hi),
-            );
+            let (xs, ys, zs) = columns(four);
             let (x, y, z) = (
                 _mm256_cvtps_pd(xs),
                 _mm256_cvtps_pd(ys),
@@ -283,5 +396,54 @@ mod tests {
             kinds(End::Nothing)
         );
         assert!(one_by_one.len() < points.len(), "some outside the window");
+    }
+
+    /// The lowest return per ground cell, four at a time and one by one, with points off the
+    /// grid, far beyond 32-bit cell numbers, and on cell boundaries.
+    #[test]
+    fn lowest_four_at_a_time_is_the_lowest_one_by_one() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let grid = Coarse {
+            inv: 1.0,
+            origin: (-41, -31),
+            width: 83,
+            height: 63,
+        };
+        let mut points: Vec<Point> = (0..5001)
+            .map(|_| {
+                let mut c = |s: f32| rng.random_range(-s..s);
+                [c(50.0), c(40.0), c(3.0), 0.0]
+            })
+            .collect();
+        points.extend((0..300).map(|k| {
+            [
+                k as f32 - 150.0,
+                (k % 80) as f32 - 40.0,
+                -1.0 - k as f32 * 0.01,
+                0.0,
+            ]
+        }));
+        points.extend([
+            [3e12, 0.5, -50.0, 0.0],
+            [-3e12, 0.5, -50.0, 0.0],
+            [0.5, 5e9, -50.0, 0.0],
+            [0.5, 0.5, -0.0, 0.0],
+        ]);
+        let mut one_by_one = vec![f32::INFINITY; grid.width * grid.height];
+        for p in &points {
+            if let Some(k) = grid.index(p[0] as f64, p[1] as f64) {
+                lower(&mut one_by_one[k], p[2]);
+            }
+        }
+        let mut together = vec![f32::INFINITY; grid.width * grid.height];
+        grid.lower(&points, &mut together);
+        let bits = |v: &[f32]| v.iter().map(|z| z.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&together), bits(&one_by_one));
+        assert!(
+            one_by_one.iter().all(|&z| z > -50.0),
+            "the far points are off the grid"
+        );
+        assert!(one_by_one.iter().filter(|z| z.is_finite()).count() > 2000);
     }
 }
