@@ -126,19 +126,26 @@ impl TiledMap {
                 tile.touched = now;
                 let values = tile.hot();
                 let (mut lo, mut hi) = ((i64::MAX, i64::MAX), (i64::MIN, i64::MIN));
+                let run = (ci1 - ci0 + 1) as usize;
+                let marked = |m: u8| m == HIT || m == MISS;
                 for j in cj0..=cj1 {
-                    for i in ci0..=ci1 {
-                        let step = match mark(i, j) {
-                            HIT => hit,
-                            MISS => miss,
-                            _ => continue,
-                        };
-                        let v = &mut values[((j - tj * TILE) * TILE + (i - ti * TILE)) as usize];
+                    let from = (j - j0) as usize * w.width + (ci0 - i0) as usize;
+                    let marks = &evidence.marks[from..from + run];
+                    let Some(first) = marks.iter().position(|&m| marked(m)) else {
+                        continue;
+                    };
+                    let last = marks.iter().rposition(|&m| marked(m)).unwrap_or(first);
+                    let to = ((j - tj * TILE) * TILE + (ci0 - ti * TILE)) as usize;
+                    // Without a branch on each cell's mark, which is data.
+                    for (v, &m) in values[to..to + run].iter_mut().zip(marks) {
+                        let step = if m == HIT { hit } else { miss };
                         let prior = if *v == NEVER { 0 } else { *v as i32 };
-                        *v = (prior + step).clamp(min, max) as i16;
-                        lo = (lo.0.min(i), lo.1.min(j));
-                        hi = (hi.0.max(i), hi.1.max(j));
+                        let next = (prior + step).clamp(min, max) as i16;
+                        *v = if marked(m) { next } else { *v };
                     }
+                    let (first, last) = (ci0 + first as i64, ci0 + last as i64);
+                    lo = (lo.0.min(first), lo.1.min(j));
+                    hi = (hi.0.max(last), hi.1.max(j));
                 }
                 self.bounds = Some(match self.bounds {
                     None => (lo, hi),
