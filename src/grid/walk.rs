@@ -264,7 +264,7 @@ mod lanes {
     /// [`super::clear_all`] for walks that are all going.
     #[target_feature(enable = "avx2")]
     pub(super) fn clear_all(
-        walks: &mut dyn Iterator<Item = Walk>,
+        walks: &mut impl Iterator<Item = Walk>,
         band: &(f32, f32),
         ground: &[f32],
         marks: &mut [u8],
