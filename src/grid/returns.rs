@@ -146,9 +146,8 @@ impl Coarse {
 /// `*lowest = z` if `z` is lower.
 #[inline(always)]
 fn lower(lowest: &mut f32, z: f32) {
-    if z < *lowest {
-        *lowest = z;
-    }
+    // Selected, not branched on: whether a return is the lowest yet is data.
+    *lowest = if z < *lowest { z } else { *lowest };
 }
 
 #[cfg(target_arch = "x86_64")]
