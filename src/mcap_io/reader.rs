@@ -448,9 +448,9 @@ impl LogReader {
                 ),
             });
         }
-        buffer.clear();
-        // Exactly: buffers are reused, and a doubled one would stay doubled.
-        buffer.reserve_exact(len as usize);
+        // Exactly: buffers are reused, and a doubled one would stay doubled. Not cleared
+        // first: only what the buffer grows by is zeroed before the read overwrites it all.
+        buffer.reserve_exact((len as usize).saturating_sub(buffer.len()));
         buffer.resize(len as usize, 0);
         self.file
             .read_exact_at(buffer, offset)
