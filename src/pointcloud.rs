@@ -170,16 +170,21 @@ impl Layout {
 
     /// Like [`points`](Self::points), into `out` (emptied first), reusing its memory.
     pub fn points_into(&self, data: &[u8], out: &mut Vec<Point>) {
-        out.clear();
-        out.reserve_exact(self.width * self.height);
+        let n = self.width * self.height;
+        let finite = |p: &Point| p[0].is_finite() & p[1].is_finite() & p[2].is_finite();
         if self.is_packed_xyzi_f32() && cfg!(target_endian = "little") {
-            // The bytes are the points: one copy, then the non-finite ones are dropped.
-            let n = self.width * self.height;
+            // The bytes are the points: one copy (over what `out` held, so only what it grows
+            // by is zeroed first), then the non-finite ones, if any, are dropped.
+            out.reserve_exact(n.saturating_sub(out.len()));
             out.resize(n, [0.0; 4]);
             bytemuck::cast_slice_mut::<Point, u8>(out).copy_from_slice(&data[..16 * n]);
-            out.retain(|p| p[0].is_finite() && p[1].is_finite() && p[2].is_finite());
+            if !out.iter().fold(true, |all, p| all & finite(p)) {
+                out.retain(finite);
+            }
             return;
         }
+        out.clear();
+        out.reserve_exact(n);
         for row in 0..self.height {
             let row_data = &data[row * self.row_step..];
             for col in 0..self.width {
@@ -285,6 +290,49 @@ mod tests {
         assert_eq!(
             Layout::of(&c).unwrap().points(c.data),
             [[1.0, -1.0, 0.5, 7.0], [2.0, -2.0, 0.5, 7.0]]
+        );
+    }
+
+    #[test]
+    fn packed_clouds_drop_non_finite_points_into_a_reused_buffer_of_any_length() {
+        let points: Vec<Point> = (0..40)
+            .map(|k| match k % 9 {
+                2 => [f32::NAN, 1.0, 1.0, 1.0],
+                5 => [1.0, f32::INFINITY, 1.0, 1.0],
+                7 => [1.0, 1.0, f32::NEG_INFINITY, 1.0],
+                _ => [k as f32, -(k as f32), 0.5, f32::NAN],
+            })
+            .collect();
+        let data: Vec<u8> = points
+            .iter()
+            .flatten()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        let fields = vec![
+            field("x", 0, datatype::FLOAT32),
+            field("y", 4, datatype::FLOAT32),
+            field("z", 8, datatype::FLOAT32),
+            field("intensity", 12, datatype::FLOAT32),
+        ];
+        let c = cloud(fields, 16, 40, 1, &data);
+        let layout = Layout::of(&c).unwrap();
+        let bits = |v: &[Point]| v.iter().map(|p| p.map(f32::to_bits)).collect::<Vec<_>>();
+        let finite: Vec<Point> = points
+            .iter()
+            .copied()
+            .filter(|p| p[..3].iter().all(|v| v.is_finite()))
+            .collect();
+        assert_eq!(finite.len(), 40 - 13);
+        for held in [0, 3, 40, 100] {
+            let mut out = vec![[9.0; 4]; held];
+            layout.points_into(c.data, &mut out);
+            assert_eq!(bits(&out), bits(&finite), "{held} points held before");
+        }
+        // All finite: nothing dropped.
+        let c = cloud(c.fields.clone(), 16, 2, 1, &data[..32]);
+        assert_eq!(
+            bits(&Layout::of(&c).unwrap().points(c.data)),
+            bits(&points[..2])
         );
     }
 
