@@ -221,6 +221,29 @@ mod lanes {
         rest
     }
 
+    /// `floor(v / d)` as the division gives it, from a multiplication by `inv` = 1 / `d`
+    /// where that is as good: product and quotient differ by at most 3 × 2^-53 of the
+    /// quotient, under 2^-21 for the cell numbers here (below 2^30), so where the product is
+    /// further than 2^-16 from a whole number both floor to the same one. Elsewhere (about
+    /// one four in 4,000), the division.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn floor_div(v: __m256d, d: __m256d, inv: __m256d) -> __m256d {
+        let q = _mm256_mul_pd(v, inv);
+        let whole = _mm256_floor_pd(q);
+        let fraction = _mm256_sub_pd(q, whole);
+        let margin = _mm256_set1_pd(1.0 / 65536.0);
+        let near = _mm256_or_pd(
+            _mm256_cmp_pd::<_CMP_LT_OQ>(fraction, margin),
+            _mm256_cmp_pd::<_CMP_GT_OQ>(fraction, _mm256_sub_pd(_mm256_set1_pd(1.0), margin)),
+        );
+        if _mm256_movemask_pd(near) == 0 {
+            whole
+        } else {
+            _mm256_floor_pd(_mm256_div_pd(v, d))
+        }
+    }
+
     /// [`EndRule::for_each_end`] for the returns in whole fours; returns the rest.
     #[target_feature(enable = "avx2")]
     pub(super) fn for_each_end<'p>(
@@ -234,6 +257,7 @@ mod lanes {
         let max_range = _mm256_set1_pd(rule.max_range);
         let max_r2 = _mm256_set1_pd(rule.max_range * rule.max_range);
         let res = _mm256_set1_pd(rule.window.resolution);
+        let inv_res = _mm256_set1_pd(1.0 / rule.window.resolution);
         let inv_step = _mm256_set1_pd(rule.inv_step);
         let origin = (
             _mm_set1_epi32(rule.window.origin.0 as i32),
@@ -277,14 +301,8 @@ mod lanes {
                     _mm256_blendv_pd(z, z_cut, truncated),
                 )
             };
-            let i = _mm_sub_epi32(
-                _mm256_cvttpd_epi32(_mm256_floor_pd(_mm256_div_pd(x, res))),
-                origin.0,
-            );
-            let j = _mm_sub_epi32(
-                _mm256_cvttpd_epi32(_mm256_floor_pd(_mm256_div_pd(y, res))),
-                origin.1,
-            );
+            let i = _mm_sub_epi32(_mm256_cvttpd_epi32(floor_div(x, res, inv_res)), origin.0);
+            let j = _mm_sub_epi32(_mm256_cvttpd_epi32(floor_div(y, res, inv_res)), origin.1);
             let minus_one = _mm_set1_epi32(-1);
             let inside = _mm_and_si128(
                 _mm_and_si128(_mm_cmpgt_epi32(i, minus_one), _mm_cmpgt_epi32(width, i)),
