@@ -269,18 +269,9 @@ mod lanes {
         ground: &[f32],
         marks: &mut [u8],
     ) {
+        // Every lane idle at first: a default walk has no cell left.
         let mut saved = Saved::default();
-        for l in 0..LANES {
-            match walks.next() {
-                Some(walk) => saved.set(l, &walk),
-                None => {
-                    for l in 0..l {
-                        saved.get(l).finish(band, ground, marks);
-                    }
-                    return;
-                }
-            }
-        }
+        let mut going = 0;
         let (half, one, inf) = (
             _mm256_set1_pd(0.5),
             _mm256_set1_pd(1.0),
@@ -289,6 +280,22 @@ mod lanes {
         let zero = _mm256_setzero_si256();
         let (low_band, high_band) = (_mm_set1_ps(band.0), _mm_set1_ps(band.1));
         loop {
+            // The lanes whose walk has ended take the next walks.
+            for l in 0..LANES {
+                if going >> l & 1 == 0 {
+                    match walks.next() {
+                        Some(walk) => saved.set(l, &walk),
+                        None => {
+                            // No more walks: the lanes still going finish one by one (the
+                            // others have nothing left to do).
+                            for m in 0..LANES {
+                                saved.get(m).finish(band, ground, marks);
+                            }
+                            return;
+                        }
+                    }
+                }
+            }
             // SAFETY (the loads and stores below): `Saved` is 32-byte aligned and each of its
             // fields is 32 (f64, i64) or 16 (f32) bytes at an offset that keeps that alignment.
             let (mut t_enter, mut t_i, mut t_j, dt_i, dt_j, t1) = unsafe {
@@ -317,7 +324,7 @@ mod lanes {
                     _mm_load_ps(saved.dz_hi.as_ptr()),
                 )
             };
-            let going = loop {
+            going = loop {
                 let exit = _mm256_min_pd(t_i, t_j);
                 let t_mid = _mm256_mul_pd(half, _mm256_add_pd(t_enter, _mm256_min_pd(exit, one)));
                 let t_mid = _mm256_cvtpd_ps(t_mid);
@@ -361,21 +368,6 @@ mod lanes {
                 _mm256_store_si256(saved.k.as_mut_ptr().cast(), k);
                 _mm256_store_si256(saved.ni.as_mut_ptr().cast(), ni);
                 _mm256_store_si256(saved.nj.as_mut_ptr().cast(), nj);
-            }
-            for l in 0..LANES {
-                if going >> l & 1 == 0 {
-                    match walks.next() {
-                        Some(walk) => saved.set(l, &walk),
-                        None => {
-                            // No more walks: the lanes still going finish one by one (the
-                            // others have nothing left to do).
-                            for m in 0..LANES {
-                                saved.get(m).finish(band, ground, marks);
-                            }
-                            return;
-                        }
-                    }
-                }
             }
         }
     }
