@@ -234,6 +234,37 @@ pub fn xyzi_cloud<'a>(points: &'a [Point], frame_id: &str, stamp: Time) -> Point
     }
 }
 
+/// Four points at a time in vector registers, for the stages that work on them lane by lane.
+#[cfg(target_arch = "x86_64")]
+pub(crate) mod lanes {
+    use std::arch::x86_64::*;
+
+    use super::Point;
+
+    /// Four points' x, y, z and intensity, each in a register (a 4 × 4 transpose).
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    pub(crate) fn columns(four: &[Point; 4]) -> [__m128; 4] {
+        // SAFETY: each point is 4 f32, read unaligned.
+        let [mut a, mut b, mut c, mut d] =
+            four.each_ref().map(|p| unsafe { _mm_loadu_ps(p.as_ptr()) });
+        _MM_TRANSPOSE4_PS(&mut a, &mut b, &mut c, &mut d);
+        [a, b, c, d]
+    }
+
+    /// The four points whose x, y, z and intensity `columns` holds, into `four`.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    pub(crate) fn store(columns: [__m128; 4], four: &mut [Point; 4]) {
+        let [mut a, mut b, mut c, mut d] = columns;
+        _MM_TRANSPOSE4_PS(&mut a, &mut b, &mut c, &mut d);
+        for (p, v) in four.iter_mut().zip([a, b, c, d]) {
+            // SAFETY: each point is 4 f32, written unaligned.
+            unsafe { _mm_storeu_ps(p.as_mut_ptr(), v) };
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -110,13 +110,18 @@ impl TiledMap {
         let (hit, miss, min, max) = (self.hit, self.miss, self.min, self.max);
         let (i0, j0) = w.origin;
         let (i1, j1) = (i0 + w.width as i64 - 1, j0 + w.height as i64 - 1);
-        let mark = |i: i64, j: i64| evidence.marks[(j - j0) as usize * w.width + (i - i0) as usize];
+        let marked = |m: u8| m == HIT || m == MISS;
         for tj in j0.div_euclid(TILE)..=j1.div_euclid(TILE) {
             let (cj0, cj1) = ((tj * TILE).max(j0), (tj * TILE + TILE - 1).min(j1));
             for ti in i0.div_euclid(TILE)..=i1.div_euclid(TILE) {
                 let (ci0, ci1) = ((ti * TILE).max(i0), (ti * TILE + TILE - 1).min(i1));
-                let marked = (cj0..=cj1).any(|j| (ci0..=ci1).any(|i| mark(i, j) != 0));
-                if !marked {
+                // The tile's part of row `j` of the evidence.
+                let run = (ci1 - ci0 + 1) as usize;
+                let row = |j: i64| {
+                    let from = (j - j0) as usize * w.width + (ci0 - i0) as usize;
+                    &evidence.marks[from..from + run]
+                };
+                if !(cj0..=cj1).any(|j| row(j).iter().any(|&m| marked(m))) {
                     continue;
                 }
                 let tile = self.tiles.entry((ti, tj)).or_insert_with(|| Tile {
@@ -126,11 +131,8 @@ impl TiledMap {
                 tile.touched = now;
                 let values = tile.hot();
                 let (mut lo, mut hi) = ((i64::MAX, i64::MAX), (i64::MIN, i64::MIN));
-                let run = (ci1 - ci0 + 1) as usize;
-                let marked = |m: u8| m == HIT || m == MISS;
                 for j in cj0..=cj1 {
-                    let from = (j - j0) as usize * w.width + (ci0 - i0) as usize;
-                    let marks = &evidence.marks[from..from + run];
+                    let marks = row(j);
                     let Some(first) = marks.iter().position(|&m| marked(m)) else {
                         continue;
                     };

@@ -159,21 +159,7 @@ mod lanes {
 
     use super::{Coarse, End, EndRule, MAX_STEP, lower as lower_one};
     use crate::pointcloud::Point;
-
-    /// Four points' x, y and z, each in a register.
-    #[inline]
-    #[target_feature(enable = "avx2")]
-    fn columns(four: &[Point; 4]) -> (__m128, __m128, __m128) {
-        // SAFETY: each point is 4 f32, read unaligned.
-        let [a, b, c, d] = four.each_ref().map(|p| unsafe { _mm_loadu_ps(p.as_ptr()) });
-        let (ab_lo, cd_lo) = (_mm_unpacklo_ps(a, b), _mm_unpacklo_ps(c, d));
-        let (ab_hi, cd_hi) = (_mm_unpackhi_ps(a, b), _mm_unpackhi_ps(c, d));
-        (
-            _mm_movelh_ps(ab_lo, cd_lo),
-            _mm_movehl_ps(cd_lo, ab_lo),
-            _mm_movelh_ps(ab_hi, cd_hi),
-        )
-    }
+    use crate::pointcloud::lanes::columns;
 
     /// [`Coarse::lower`] for the points in whole fours; returns the rest.
     #[target_feature(enable = "avx2")]
@@ -190,7 +176,7 @@ mod lanes {
         let minus_one = _mm_set1_epi32(-1);
         let (fours, rest) = points.as_chunks::<4>();
         for four in fours {
-            let (xs, ys, _) = columns(four);
+            let [xs, ys, _, _] = columns(four);
             // Out of 32-bit range, a cell number converts to i32::MIN, which is off the grid.
             let cell = |v: __m128, o: __m128i| {
                 _mm_sub_epi32(
@@ -279,7 +265,7 @@ mod lanes {
         let sign = _mm256_set1_pd(-0.0);
         let (fours, rest) = points.as_chunks::<4>();
         for four in fours {
-            let (xs, ys, zs) = columns(four);
+            let [xs, ys, zs, _] = columns(four);
             let (x, y, z) = (
                 _mm256_cvtps_pd(xs),
                 _mm256_cvtps_pd(ys),

@@ -28,6 +28,7 @@ mod lanes {
     use std::arch::x86_64::*;
 
     use crate::pointcloud::Point;
+    use crate::pointcloud::lanes::{columns, store};
 
     /// [`super::register`] for the points in whole fours, by the rows of the transform;
     /// returns the rest.
@@ -36,23 +37,15 @@ mod lanes {
         let m = rows.map(|r| r.map(|v| _mm256_set1_pd(v)));
         let (fours, rest) = points.as_chunks_mut::<4>();
         for four in fours {
-            // SAFETY: each point is 4 f32, read and written unaligned.
-            let [a, b, c, d] = four.each_ref().map(|p| unsafe { _mm_loadu_ps(p.as_ptr()) });
-            let (mut xs, mut ys, mut zs, mut is) = (a, b, c, d);
-            _MM_TRANSPOSE4_PS(&mut xs, &mut ys, &mut zs, &mut is);
+            let [xs, ys, zs, intensity] = columns(four);
             let [x, y, z] = [xs, ys, zs].map(|v| _mm256_cvtps_pd(v));
             let at = |r: &[__m256d; 4]| {
                 let sum = _mm256_add_pd(_mm256_mul_pd(r[0], x), _mm256_mul_pd(r[1], y));
                 let sum = _mm256_add_pd(sum, _mm256_mul_pd(r[2], z));
                 _mm256_cvtpd_ps(_mm256_add_pd(sum, r[3]))
             };
-            let [mut xs, mut ys, mut zs] = m.each_ref().map(at);
-            _MM_TRANSPOSE4_PS(&mut xs, &mut ys, &mut zs, &mut is);
-            let columns = [xs, ys, zs, is];
-            for (p, v) in four.iter_mut().zip(columns) {
-                // SAFETY: as above.
-                unsafe { _mm_storeu_ps(p.as_mut_ptr(), v) };
-            }
+            let [xs, ys, zs] = m.each_ref().map(at);
+            store([xs, ys, zs, intensity], four);
         }
         rest
     }
