@@ -106,8 +106,7 @@ impl VoxelMap {
         in_voxel_order(
             self.voxels
                 .iter()
-                .map(|(k, s)| (*k, s.centroid(k, self.size)))
-                .collect(),
+                .map(|(k, s)| (*k, s.centroid(k, self.size))),
         )
     }
 
@@ -120,16 +119,19 @@ impl VoxelMap {
         let size = self.size;
         // The table's capacity counts its free places: a marker of a removed voxel takes one.
         self.room = self.room.max(self.voxels.capacity());
+        // Staleness first: it is one comparison, and most voxels near the sensor fail it.
         let far = |k: &Key, s: &Sum| {
-            let c = s.centroid(k, size);
-            let (dx, dy) = (c[0] as f64 - x, c[1] as f64 - y);
-            dx * dx + dy * dy > r2 && s.last + stale <= newest
+            s.last + stale <= newest && {
+                let c = s.centroid(k, size);
+                let (dx, dy) = (c[0] as f64 - x, c[1] as f64 - y);
+                dx * dx + dy * dy > r2
+            }
         };
-        let behind: Vec<_> = self
-            .voxels
-            .extract_if(|k, s| far(k, s))
-            .map(|(k, s)| (k, s.centroid(&k, size)))
-            .collect();
+        let behind = in_voxel_order(
+            self.voxels
+                .extract_if(|k, s| far(k, s))
+                .map(|(k, s)| (k, s.centroid(&k, size))),
+        );
         // Removed voxels can leave markers that take up the table's room. Once they leave
         // less than an eighth of the voxels' number free, the table would double the next
         // time it fills, though the voxels have not grown: it is rebuilt at its size instead.
@@ -142,34 +144,44 @@ impl VoxelMap {
             self.voxels = rebuilt;
             self.room = self.voxels.capacity();
         }
-        in_voxel_order(behind)
+        behind
     }
 }
 
 /// The points of `voxels` ordered by voxel, lexicographically: by a radix sort of the voxel
 /// packed into 63 bits beside its point where it fits (within a million voxels of the origin
 /// on each axis), which takes a third of the time of comparing keys on a large map, and by
-/// comparing otherwise. The packed key is worked out once, not on every pass of the sort.
-fn in_voxel_order(mut voxels: Vec<(Key, Point)>) -> Vec<Point> {
+/// comparing otherwise. The packed key is worked out as the voxels come, once, not on every
+/// pass of the sort.
+fn in_voxel_order(voxels: impl Iterator<Item = (Key, Point)>) -> Vec<Point> {
     const HALF: i64 = 1 << 20;
-    let fits = |k: &Key| {
-        [k.0, k.1, k.2]
+    const MASK: u64 = (1 << 21) - 1;
+    let pack = |k: &Key| {
+        let [i, j, k] = [k.0, k.1, k.2].map(|c| c as i64 + HALF);
+        [i, j, k]
             .iter()
-            .all(|&c| (-HALF..HALF).contains(&(c as i64)))
+            .all(|c| (0..2 * HALF).contains(c))
+            .then(|| (i as u64) << 42 | (j as u64) << 21 | k as u64)
     };
-    if voxels.iter().all(|(k, _)| fits(k)) {
-        let pack = |k: Key| {
-            ((k.0 as i64 + HALF) as u64) << 42
-                | ((k.1 as i64 + HALF) as u64) << 21
-                | (k.2 as i64 + HALF) as u64
-        };
-        let mut packed: Vec<(u64, Point)> = voxels.into_iter().map(|(k, p)| (pack(k), p)).collect();
-        radsort::sort_by_key(&mut packed, |(key, _)| *key);
-        packed.into_iter().map(|(_, p)| p).collect()
-    } else {
-        voxels.sort_unstable_by_key(|(k, _)| *k);
-        voxels.into_iter().map(|(_, p)| p).collect()
+    let unpack = |v: u64| {
+        let c = |shift: u32| ((v >> shift) & MASK) as i64 - HALF;
+        (c(42) as i32, c(21) as i32, c(0) as i32)
+    };
+    let mut packed: Vec<(u64, Point)> = Vec::with_capacity(voxels.size_hint().0);
+    let mut far: Vec<(Key, Point)> = Vec::new();
+    for (key, point) in voxels {
+        match pack(&key) {
+            Some(v) if far.is_empty() => packed.push((v, point)),
+            _ => far.push((key, point)),
+        }
     }
+    if far.is_empty() {
+        radsort::sort_by_key(&mut packed, |(key, _)| *key);
+        return packed.into_iter().map(|(_, p)| p).collect();
+    }
+    far.extend(packed.into_iter().map(|(v, p)| (unpack(v), p)));
+    far.sort_unstable_by_key(|(k, _)| *k);
+    far.into_iter().map(|(_, p)| p).collect()
 }
 
 #[cfg(test)]
