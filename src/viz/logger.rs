@@ -2,6 +2,7 @@
 //! [`SceneLogger`] scan by scan.
 
 use std::path::PathBuf;
+use std::sync::Arc;
 
 use rerun::blueprint::{
     Blueprint, BlueprintActivation, Horizontal, Spatial2DView, Spatial3DView, TextDocumentView,
@@ -99,6 +100,39 @@ fn blueprint() -> Blueprint {
 }
 
 /// Colour of a point `dz` metres above the sensor.
+/// A cloud of `points` coloured by `colour`, every point `radius` wide, with its positions'
+/// and colours' arrays built directly. `Points3D::new` and `with_colors` would build them
+/// through an `Option` for every point, and copy them twice more.
+fn cloud<'p>(
+    points: impl ExactSizeIterator<Item = &'p Point> + Clone,
+    colour: impl Fn(&Point) -> rerun::Color,
+    radius: f32,
+) -> rerun::Points3D {
+    use rerun::external::arrow::array::{FixedSizeListArray, Float32Array, UInt32Array};
+    use rerun::external::arrow::datatypes::{DataType, Field};
+    let mut xyz = Vec::with_capacity(3 * points.len());
+    for p in points.clone() {
+        xyz.extend_from_slice(&p[..3]);
+    }
+    let colours: Vec<u32> = points.map(|p| colour(p).0.0).collect();
+    let positions = FixedSizeListArray::new(
+        Arc::new(Field::new("item", DataType::Float32, false)),
+        3,
+        Arc::new(Float32Array::from(xyz)),
+        None,
+    );
+    let mut cloud = rerun::Points3D::update_fields().with_radii([radius]);
+    cloud.positions = Some(rerun::SerializedComponentBatch::new(
+        Arc::new(positions),
+        rerun::Points3D::descriptor_positions(),
+    ));
+    cloud.colors = Some(rerun::SerializedComponentBatch::new(
+        Arc::new(UInt32Array::from(colours)),
+        rerun::Points3D::descriptor_colors(),
+    ));
+    cloud
+}
+
 fn height_colour(dz: f32) -> rerun::Color {
     let t = (dz - HEIGHT_SPAN.0) / (HEIGHT_SPAN.1 - HEIGHT_SPAN.0);
     let c = crate::png::ramp(t.clamp(0.0, 1.0));
@@ -218,9 +252,11 @@ impl SceneLogger {
         self.ground = ground_below(&shown, sensor.x as f32, sensor.y as f32).or(self.ground);
         self.log(
             SCAN_POINTS,
-            &rerun::Points3D::new(shown.iter().map(|p| [p[0], p[1], p[2]]))
-                .with_colors(shown.iter().map(|p| height_colour(p[2] - sz)))
-                .with_radii([POINT_RADIUS]),
+            &cloud(
+                shown.iter().copied(),
+                |p| height_colour(p[2] - sz),
+                POINT_RADIUS,
+            ),
         )?;
         self.scans += 1;
         self.points += shown.len() as u64;
@@ -307,9 +343,11 @@ impl SceneLogger {
         self.increments += 1;
         self.log(
             &entity,
-            &rerun::Points3D::new(points.iter().map(|p| [p[0], p[1], p[2]]))
-                .with_colors(points.iter().map(|p| height_colour(p[2] - base)))
-                .with_radii([MAP_POINT_RADIUS]),
+            &cloud(
+                points.iter(),
+                |p| height_colour(p[2] - base),
+                MAP_POINT_RADIUS,
+            ),
         )
     }
 
@@ -369,6 +407,33 @@ fn ground_below(points: &[&Point], x: f32, y: f32) -> Option<f32> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_cloud_built_directly_is_what_rerun_builds() {
+        let points: Vec<Point> = (0..1000)
+            .map(|i| {
+                let t = i as f32 * 0.37;
+                [
+                    t.cos() * 20.0,
+                    t.sin() * 20.0,
+                    (t * 0.1).sin() * 3.0 - 1.0,
+                    t,
+                ]
+            })
+            .collect();
+        let colour = |p: &Point| height_colour(p[2] + 1.5);
+        for points in [&points[..], &points[..1], &[]] {
+            let rerun_s = rerun::Points3D::new(points.iter().map(|p| [p[0], p[1], p[2]]))
+                .with_colors(points.iter().map(colour))
+                .with_radii([0.05]);
+            assert_eq!(cloud(points.iter(), colour, 0.05), rerun_s);
+        }
+        // And it fails when the data differ: another colour.
+        let other = rerun::Points3D::new(points.iter().map(|p| [p[0], p[1], p[2]]))
+            .with_colors(points.iter().map(|p| height_colour(p[2])))
+            .with_radii([0.05]);
+        assert_ne!(cloud(points.iter(), colour, 0.05), other);
+    }
 
     #[test]
     fn rerun_targets_parse_and_bad_ones_say_what_is_accepted() {
