@@ -158,10 +158,11 @@ fn in_voxel_order(voxels: impl Iterator<Item = (Key, Point)>) -> Vec<Point> {
     const MASK: u64 = (1 << 21) - 1;
     let pack = |k: &Key| {
         let [i, j, k] = [k.0, k.1, k.2].map(|c| c as i64 + HALF);
+        let packed = (i as u64) << 42 | (j as u64) << 21 | k as u64;
         [i, j, k]
             .iter()
             .all(|c| (0..2 * HALF).contains(c))
-            .then(|| (i as u64) << 42 | (j as u64) << 21 | k as u64)
+            .then_some(packed)
     };
     let unpack = |v: u64| {
         let c = |shift: u32| ((v >> shift) & MASK) as i64 - HALF;
