@@ -70,6 +70,10 @@ impl Default for WriterParams {
     }
 }
 
+/// Messages from this size on, handed over whole, are written from their own buffers when
+/// chunks are stored uncompressed.
+const OWNED_MIN: usize = 256 << 10;
+
 /// Serialises an mcap record body with binrw.
 fn body<T: for<'a> BinWrite<Args<'a> = ()>>(record: &T) -> Vec<u8> {
     let mut buf = Vec::new();
@@ -99,18 +103,60 @@ fn schema_record(id: u16, name: &str, encoding: &str, data: &[u8]) -> Vec<u8> {
     out
 }
 
-/// A chunk being filled: its records uncompressed, and where each message starts.
+/// A chunk being filled: its records uncompressed, and where each message starts. Large
+/// message bodies handed over whole stay in their own buffers (`bodies`), each at its place
+/// among the records, when the chunk is stored uncompressed: they are written from there
+/// rather than copied in.
 #[derive(Default)]
 struct OpenChunk {
     records: Vec<u8>,
+    bodies: Vec<Body>,
+    /// The bytes of `bodies`.
+    bodies_len: usize,
     indexes: BTreeMap<u16, Vec<MessageIndexEntry>>,
     bounds: Option<(u64, u64)>,
+}
+
+/// A message body kept in its own buffer: it goes after the first `at` bytes of its chunk's
+/// `records`, and its CRC was worked out where it was made.
+struct Body {
+    at: usize,
+    data: Vec<u8>,
+    crc: crc32fast::Hasher,
+}
+
+impl OpenChunk {
+    /// The chunk's length, bodies included.
+    fn len(&self) -> usize {
+        self.records.len() + self.bodies_len
+    }
+}
+
+/// `records` with `bodies` in their places, in order.
+fn pieces<'a>(records: &'a [u8], bodies: &'a [Body]) -> Vec<Piece<'a>> {
+    let mut out = Vec::with_capacity(2 * bodies.len() + 1);
+    let mut from = 0;
+    for body in bodies {
+        out.push(Piece::Inline(&records[from..body.at]));
+        out.push(Piece::Body(body));
+        from = body.at;
+    }
+    out.push(Piece::Inline(&records[from..]));
+    out
+}
+
+/// A stretch of a chunk: of its records buffer, or a body of its own.
+enum Piece<'a> {
+    Inline(&'a [u8]),
+    Body(&'a Body),
 }
 
 /// A chunk compressed, ready to write; `spare` is its emptied records buffer, for reuse.
 struct SealedChunk {
     header: records::ChunkHeader,
+    /// The chunk's data, or with `bodies` (uncompressed only) its records between them.
     data: Vec<u8>,
+    bodies: Vec<Body>,
     /// The CRC of `data`, for the data section's: computed with the chunk, off the thread
     /// that writes.
     data_crc: crc32fast::Hasher,
@@ -181,9 +227,28 @@ fn seal(
     level: u32,
     out: Vec<u8>,
 ) -> std::io::Result<SealedChunk> {
-    let uncompressed_size = chunk.records.len() as u64;
+    let uncompressed_size = chunk.len() as u64;
+    let mut chunk = chunk;
+    if compression != Compression::None && !chunk.bodies.is_empty() {
+        // Compressed, the records go to the codec as one buffer.
+        let mut records = Vec::with_capacity(chunk.len());
+        for piece in pieces(&chunk.records, &chunk.bodies) {
+            records.extend_from_slice(match piece {
+                Piece::Inline(bytes) => bytes,
+                Piece::Body(body) => &body.data,
+            });
+        }
+        chunk.records = records;
+        chunk.bodies.clear();
+        chunk.bodies_len = 0;
+    }
     let mut records_crc = crc32fast::Hasher::new();
-    records_crc.update(&chunk.records);
+    for piece in pieces(&chunk.records, &chunk.bodies) {
+        match piece {
+            Piece::Inline(bytes) => records_crc.update(bytes),
+            Piece::Body(body) => records_crc.combine(&body.crc),
+        }
+    }
     // Uncompressed, the records are the data as they are: no copy, and no second CRC.
     let (data, data_crc, mut spare) = match compression {
         Compression::None => (chunk.records, records_crc.clone(), out),
@@ -201,12 +266,13 @@ fn seal(
         uncompressed_size,
         uncompressed_crc: records_crc.finalize(),
         compression: compression.record_name().into(),
-        compressed_size: data.len() as u64,
+        compressed_size: data.len() as u64 + chunk.bodies_len as u64,
     };
     spare.clear();
     Ok(SealedChunk {
         header,
         data,
+        bodies: std::mem::take(&mut chunk.bodies),
         data_crc,
         indexes: chunk.indexes,
         spare,
@@ -228,11 +294,23 @@ impl Sink {
         Ok(())
     }
 
-    /// Writes `bytes`, whose CRC is `crc` (a chunk's, computed where it was compressed).
-    fn write_hashed(&mut self, bytes: &[u8], crc: &crc32fast::Hasher) -> std::io::Result<()> {
-        self.out.write_all(bytes)?;
+    /// Writes `records` with `bodies` in their places, whose CRC is `crc` (a chunk's, computed
+    /// where it was sealed).
+    fn write_hashed(
+        &mut self,
+        records: &[u8],
+        bodies: &[Body],
+        crc: &crc32fast::Hasher,
+    ) -> std::io::Result<()> {
+        for piece in pieces(records, bodies) {
+            let bytes = match piece {
+                Piece::Inline(bytes) => bytes,
+                Piece::Body(body) => &body.data,
+            };
+            self.out.write_all(bytes)?;
+            self.position += bytes.len() as u64;
+        }
         self.crc.combine(crc);
-        self.position += bytes.len() as u64;
         Ok(())
     }
 }
@@ -251,6 +329,9 @@ pub struct LogWriter {
     in_flight: VecDeque<mpsc::Receiver<std::io::Result<SealedChunk>>>,
     /// Emptied chunk buffers, reused: fresh multi-megabyte buffers cost a page fault per 4 KiB.
     spare: Vec<Vec<u8>>,
+    /// Buffers handed over with [`write_owned`](LogWriter::write_owned) and written out: the
+    /// caller's to take back and reuse.
+    returned: Vec<Vec<u8>>,
     /// Schema and channel records not yet written: they go in the next chunk that has a
     /// message (so a streaming reader meets them first, and they are compressed).
     pending: Vec<u8>,
@@ -289,6 +370,7 @@ impl LogWriter {
             chunk: OpenChunk::default(),
             in_flight: VecDeque::new(),
             spare: Vec::new(),
+            returned: Vec::new(),
             pending: Vec::new(),
             chunk_indexes: Vec::new(),
             message_counts: BTreeMap::new(),
@@ -468,35 +550,93 @@ impl LogWriter {
         publish_time: u64,
         data: &[u8],
     ) -> Result<()> {
+        self.begin_message(channel_id, sequence, log_time, publish_time, data.len())?;
+        self.chunk.records.extend_from_slice(data);
+        Ok(())
+    }
+
+    /// Writes one encoded message, as [`write`](Self::write), taking its buffer: stored
+    /// uncompressed, a large message is written from it, not copied into its chunk. `crc`, if
+    /// given, is the CRC of `data` (worked out where `data` was made, while in the cache).
+    /// The buffer comes back from [`take_returned`](Self::take_returned) once written.
+    pub fn write_owned(
+        &mut self,
+        channel_id: u16,
+        time_ns: u64,
+        data: Vec<u8>,
+        crc: Option<crc32fast::Hasher>,
+    ) -> Result<()> {
+        if self.params.compression != Compression::None || data.len() < OWNED_MIN {
+            self.write(channel_id, time_ns, &data)?;
+            self.returned.push(data);
+            return Ok(());
+        }
+        let sequence = self.sequences.entry(channel_id).or_insert(0);
+        *sequence = sequence.wrapping_add(1);
+        let sequence = *sequence;
+        self.begin_message(channel_id, sequence, time_ns, time_ns, data.len())?;
+        let crc = crc.unwrap_or_else(|| {
+            let mut crc = crc32fast::Hasher::new();
+            crc.update(&data);
+            crc
+        });
+        let chunk = &mut self.chunk;
+        chunk.bodies_len += data.len();
+        chunk.bodies.push(Body {
+            at: chunk.records.len(),
+            data,
+            crc,
+        });
+        Ok(())
+    }
+
+    /// Whether chunks are stored uncompressed: [`write_owned`](Self::write_owned) then takes a
+    /// CRC worth working out where a message is made.
+    pub fn is_uncompressed(&self) -> bool {
+        self.params.compression == Compression::None
+    }
+
+    /// The buffers handed to [`write_owned`](Self::write_owned) that are written out.
+    pub fn take_returned(&mut self) -> Vec<Vec<u8>> {
+        std::mem::take(&mut self.returned)
+    }
+
+    /// Starts a message record of `len` bytes of data in the open chunk (sealing it first if
+    /// the record would overfill it): all but the data.
+    fn begin_message(
+        &mut self,
+        channel_id: u16,
+        sequence: u32,
+        log_time: u64,
+        publish_time: u64,
+        len: usize,
+    ) -> Result<()> {
         assert!(
             self.channels.contains_key(&channel_id),
             "channel {channel_id} was not added with add_channel"
         );
-        let record_len = 9 + 22 + data.len() as u64;
-        let open = self.chunk.records.len() as u64;
+        let record_len = 9 + 22 + len as u64;
+        let open = self.chunk.len() as u64;
         if self.chunk.bounds.is_some() && open + record_len > self.params.chunk_size {
             self.seal_chunk()?;
         }
         let chunk = &mut self.chunk;
         // Schemas and channels go in the chunk of the first message after them, compressed.
         chunk.records.append(&mut self.pending);
+        let offset = chunk.len() as u64;
         chunk
             .indexes
             .entry(channel_id)
             .or_default()
-            .push(MessageIndexEntry {
-                log_time,
-                offset: chunk.records.len() as u64,
-            });
+            .push(MessageIndexEntry { log_time, offset });
         let records = &mut chunk.records;
         records.reserve(record_len as usize);
         records.push(op::MESSAGE);
-        records.extend_from_slice(&(22 + data.len() as u64).to_le_bytes());
+        records.extend_from_slice(&(22 + len as u64).to_le_bytes());
         records.extend_from_slice(&channel_id.to_le_bytes());
         records.extend_from_slice(&sequence.to_le_bytes());
         records.extend_from_slice(&log_time.to_le_bytes());
         records.extend_from_slice(&publish_time.to_le_bytes());
-        records.extend_from_slice(data);
         chunk.bounds = Some(widen(chunk.bounds, log_time));
         self.bounds = Some(widen(self.bounds, log_time));
         *self.message_counts.entry(channel_id).or_insert(0) += 1;
@@ -517,7 +657,7 @@ impl LogWriter {
     /// Hands the open chunk to a compression thread, first writing out the oldest one if all
     /// threads are busy.
     fn seal_chunk(&mut self) -> Result<()> {
-        if self.chunk.records.is_empty() {
+        if self.chunk.len() == 0 {
             return Ok(());
         }
         while self.in_flight.len() >= self.params.threads {
@@ -583,13 +723,17 @@ impl LogWriter {
         let mut head = Vec::with_capacity(64);
         let header = body(&sealed.header);
         head.push(op::CHUNK);
-        head.extend_from_slice(&((header.len() + sealed.data.len()) as u64).to_le_bytes());
+        let data_len = sealed.header.compressed_size as usize;
+        head.extend_from_slice(&((header.len() + data_len) as u64).to_le_bytes());
         head.extend_from_slice(&header);
         self.sink.write(&head)?;
-        self.sink.write_hashed(&sealed.data, &sealed.data_crc)?;
+        self.sink
+            .write_hashed(&sealed.data, &sealed.bodies, &sealed.data_crc)?;
         let chunk_length = self.sink.position - chunk_start;
         self.recycle(sealed.data);
         self.recycle(sealed.spare);
+        self.returned
+            .extend(sealed.bodies.into_iter().map(|body| body.data));
 
         let index_start = self.sink.position;
         let mut message_index_offsets = BTreeMap::new();
@@ -853,6 +997,78 @@ mod tests {
         write_log(&one, &params(1));
         write_log(&four, &params(4));
         assert!(std::fs::read(one).unwrap() == std::fs::read(four).unwrap());
+    }
+
+    #[test]
+    fn messages_handed_over_whole_are_written_as_if_copied() {
+        let dir = tempfile::tempdir().unwrap();
+        for compression in [Compression::None, Compression::Zstd, Compression::Lz4] {
+            let params = WriterParams {
+                compression,
+                chunk_size: 1 << 20,
+                threads: 2,
+                ..Default::default()
+            };
+            let (copied, whole) = (
+                dir.path().join("copied.mcap"),
+                dir.path().join("whole.mcap"),
+            );
+            let mut a = LogWriter::create(&copied, &params).unwrap();
+            let mut b = LogWriter::create(&whole, &params).unwrap();
+            let (ca, cb) = (
+                a.add_channel::<TFMessage>("/a").unwrap(),
+                b.add_channel::<TFMessage>("/a").unwrap(),
+            );
+            // Large bodies (some with their CRC, some without; two in a row; one first in its
+            // chunk, one larger than a chunk) between small messages, and small ones whole.
+            let sizes = [
+                10,
+                300 << 10,
+                20,
+                400 << 10,
+                500 << 10,
+                7,
+                2 << 20,
+                300 << 10,
+                1000,
+            ];
+            let mut large = Vec::new();
+            let mut returned = Vec::new();
+            for (i, &size) in sizes.iter().enumerate() {
+                let data: Vec<u8> = (0..size).map(|j| (i * 31 + j * 7) as u8).collect();
+                let t = 100 + i as u64;
+                a.write(ca, t, &data).unwrap();
+                if size >= OWNED_MIN {
+                    large.push(data.clone());
+                }
+                let crc = (i % 2 == 0).then(|| {
+                    let mut crc = crc32fast::Hasher::new();
+                    crc.update(&data);
+                    crc
+                });
+                b.write_owned(cb, t, data, crc).unwrap();
+                returned.extend(
+                    b.take_returned()
+                        .into_iter()
+                        .filter(|r| r.len() >= OWNED_MIN),
+                );
+            }
+            a.finish().unwrap();
+            b.finish().unwrap();
+            let (copied, whole) = (
+                std::fs::read(copied).unwrap(),
+                std::fs::read(whole).unwrap(),
+            );
+            assert!(copied == whole, "{compression:?}: the files differ");
+            let read: Vec<usize> = mcap::MessageStream::new(&whole)
+                .unwrap()
+                .map(|m| m.unwrap().data.len())
+                .collect();
+            assert_eq!(read, sizes);
+            // The buffers come back in order, once written.
+            assert!(!returned.is_empty(), "{compression:?}: none came back");
+            assert_eq!(returned[..], large[..returned.len()], "{compression:?}");
+        }
     }
 
     #[test]

@@ -194,6 +194,9 @@ struct Prepared {
     count: usize,
     observation: Observation,
     registered: Result<Vec<u8>>,
+    /// The CRC of `registered`, if the log stores it uncompressed (see
+    /// [`LogWriter::write_owned`]).
+    registered_crc: Option<crc32fast::Hasher>,
 }
 
 /// What [`prepare`] does with a scan's registered points: hands them to the voxel map as scan
@@ -212,6 +215,7 @@ fn prepare(
     world: &str,
     mapper: &MapperParams,
     mut bytes: Vec<u8>,
+    hash: bool,
     voxels: ToVoxels,
 ) -> Prepared {
     let mut points = cloud.points;
@@ -222,6 +226,15 @@ fn prepare(
     bytes.clear();
     bytes.reserve_exact(points.len() * 16 + 256);
     let registered = ros2::cdr::encode_into(&message, &mut bytes).map(|()| bytes);
+    // While the encoding is in this core's cache.
+    let registered_crc = match (&registered, hash) {
+        (Ok(bytes), true) => {
+            let mut crc = crc32fast::Hasher::new();
+            crc.update(bytes);
+            Some(crc)
+        }
+        _ => None,
+    };
     let (count, kept) = (points.len(), voxels.keep.then(|| points.clone()));
     voxels.feed.add(voxels.scan, points, sensor.x, sensor.y);
     Prepared {
@@ -229,6 +242,7 @@ fn prepare(
         count,
         observation,
         registered,
+        registered_crc,
     }
 }
 
@@ -753,13 +767,22 @@ impl Run<'_> {
         let sensor_frame = cloud.frame.clone();
         let frame = world.clone();
         let bytes = self.buffers.bytes.pop().unwrap_or_default();
+        let hash = self.log.is_uncompressed();
         let voxels = ToVoxels {
             feed: self.voxels.feed(),
             scan: self.scans + self.in_flight.len() + 1,
             keep: self.observer.is_some(),
         };
         rayon::spawn(move || {
-            let prepared = prepare(cloud, world_from_sensor, &frame, &mapper, bytes, voxels);
+            let prepared = prepare(
+                cloud,
+                world_from_sensor,
+                &frame,
+                &mapper,
+                bytes,
+                hash,
+                voxels,
+            );
             let _ = sender.send(prepared);
         });
         self.in_flight.push_back(InFlight {
@@ -800,6 +823,7 @@ impl Run<'_> {
             count,
             observation,
             registered,
+            registered_crc,
         } = prepared;
         if let (Some(observer), Some(points)) = (self.observer.as_deref_mut(), points) {
             let stamp = scan.at.stamp.to_nanos();
@@ -820,9 +844,10 @@ impl Run<'_> {
             },
             pose: (&scan.world_from_sensor).into(),
         });
-        let registered = registered?;
-        self.write_scan(&scan.at, &registered, grids)?;
-        self.buffers.recycle(registered);
+        self.write_scan(&scan.at, registered?, registered_crc, grids)?;
+        for spent in self.log.take_returned() {
+            self.buffers.recycle(spent);
+        }
         if self.voxels.evicts_after(self.scans) {
             self.publish_voxels_behind(&scan.at, &scan.world)?;
         }
@@ -867,9 +892,15 @@ impl Run<'_> {
         Ok(())
     }
 
-    fn write_scan(&mut self, at: &ScanTime, registered: &[u8], grids: ScanGrids) -> Result<()> {
+    fn write_scan(
+        &mut self,
+        at: &ScanTime,
+        registered: Vec<u8>,
+        crc: Option<crc32fast::Hasher>,
+        grids: ScanGrids,
+    ) -> Result<()> {
         self.log
-            .write(self.channels.points_world, at.log_time, registered)?;
+            .write_owned(self.channels.points_world, at.log_time, registered, crc)?;
         self.added += 1;
         let (window, cells) = grids.scan;
         self.write_grid(
