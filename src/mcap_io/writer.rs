@@ -669,8 +669,19 @@ impl LogWriter {
             ..OpenChunk::default()
         };
         let chunk = std::mem::replace(&mut self.chunk, next);
-        let out = self.buffer();
         let (compression, level) = (self.params.compression, self.params.compression_level);
+        if !chunk.bodies.is_empty() {
+            // Stored uncompressed (see `write_owned`), with little besides its bodies to hash:
+            // sealed and written here, so that the bodies go back at once, not after the
+            // chunks behind it.
+            while !self.in_flight.is_empty() {
+                self.write_oldest()?;
+            }
+            let sealed =
+                seal(chunk, compression, level, Vec::new()).map_err(|e| self.io_error(e))?;
+            return self.write_chunk(sealed).map_err(|e| self.io_error(e));
+        }
+        let out = self.buffer();
         // On rayon's long-lived threads: a thread per chunk would leave a malloc arena per
         // thread behind, and memory would grow with the log.
         let (done, result) = mpsc::sync_channel(1);
@@ -700,7 +711,9 @@ impl LogWriter {
 
     /// Keeps `buffer` for a later chunk, up to the buffers the chunks in flight need.
     fn recycle(&mut self, mut buffer: Vec<u8>) {
-        if self.spare.len() < 2 * self.params.threads + 2 {
+        if self.spare.len() < 2 * self.params.threads + 2
+            && buffer.capacity() >= self.params.chunk_size as usize
+        {
             buffer.clear();
             self.spare.push(buffer);
         }
