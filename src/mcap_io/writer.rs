@@ -535,10 +535,15 @@ impl LogWriter {
     /// Writes one encoded message with log time = publish time = `time_ns`, numbered in its
     /// channel's sequence.
     pub fn write(&mut self, channel_id: u16, time_ns: u64, data: &[u8]) -> Result<()> {
+        let sequence = self.next_sequence(channel_id);
+        self.write_raw(channel_id, sequence, time_ns, time_ns, data)
+    }
+
+    /// The next number in `channel_id`'s sequence.
+    fn next_sequence(&mut self, channel_id: u16) -> u32 {
         let sequence = self.sequences.entry(channel_id).or_insert(0);
         *sequence = sequence.wrapping_add(1);
-        let sequence = *sequence;
-        self.write_raw(channel_id, sequence, time_ns, time_ns, data)
+        *sequence
     }
 
     /// Writes one encoded message exactly as given.
@@ -571,9 +576,7 @@ impl LogWriter {
             self.returned.push(data);
             return Ok(());
         }
-        let sequence = self.sequences.entry(channel_id).or_insert(0);
-        *sequence = sequence.wrapping_add(1);
-        let sequence = *sequence;
+        let sequence = self.next_sequence(channel_id);
         self.begin_message(channel_id, sequence, time_ns, time_ns, data.len())?;
         let crc = crc.unwrap_or_else(|| {
             let mut crc = crc32fast::Hasher::new();
