@@ -111,8 +111,6 @@ fn schema_record(id: u16, name: &str, encoding: &str, data: &[u8]) -> Vec<u8> {
 struct OpenChunk {
     records: Vec<u8>,
     bodies: Vec<Body>,
-    /// The bytes of `bodies`.
-    bodies_len: usize,
     indexes: BTreeMap<u16, Vec<MessageIndexEntry>>,
     bounds: Option<(u64, u64)>,
 }
@@ -128,8 +126,13 @@ struct Body {
 impl OpenChunk {
     /// The chunk's length, bodies included.
     fn len(&self) -> usize {
-        self.records.len() + self.bodies_len
+        self.records.len() + bodies_len(&self.bodies)
     }
+}
+
+/// The bytes of `bodies`.
+fn bodies_len(bodies: &[Body]) -> usize {
+    bodies.iter().map(|body| body.data.len()).sum()
 }
 
 /// `records` with `bodies` in their places, in order.
@@ -228,20 +231,8 @@ fn seal(
     out: Vec<u8>,
 ) -> std::io::Result<SealedChunk> {
     let uncompressed_size = chunk.len() as u64;
-    let mut chunk = chunk;
-    if compression != Compression::None && !chunk.bodies.is_empty() {
-        // Compressed, the records go to the codec as one buffer.
-        let mut records = Vec::with_capacity(chunk.len());
-        for piece in pieces(&chunk.records, &chunk.bodies) {
-            records.extend_from_slice(match piece {
-                Piece::Inline(bytes) => bytes,
-                Piece::Body(body) => &body.data,
-            });
-        }
-        chunk.records = records;
-        chunk.bodies.clear();
-        chunk.bodies_len = 0;
-    }
+    // `write_owned` keeps bodies of their own only in chunks stored uncompressed.
+    debug_assert!(compression == Compression::None || chunk.bodies.is_empty());
     let mut records_crc = crc32fast::Hasher::new();
     for piece in pieces(&chunk.records, &chunk.bodies) {
         match piece {
@@ -266,13 +257,13 @@ fn seal(
         uncompressed_size,
         uncompressed_crc: records_crc.finalize(),
         compression: compression.record_name().into(),
-        compressed_size: data.len() as u64 + chunk.bodies_len as u64,
+        compressed_size: (data.len() + bodies_len(&chunk.bodies)) as u64,
     };
     spare.clear();
     Ok(SealedChunk {
         header,
         data,
-        bodies: std::mem::take(&mut chunk.bodies),
+        bodies: chunk.bodies,
         data_crc,
         indexes: chunk.indexes,
         spare,
@@ -584,7 +575,6 @@ impl LogWriter {
             crc
         });
         let chunk = &mut self.chunk;
-        chunk.bodies_len += data.len();
         chunk.bodies.push(Body {
             at: chunk.records.len(),
             data,
