@@ -152,32 +152,55 @@ impl VoxelMap {
 /// packed into 63 bits beside its point where it fits (within a million voxels of the origin
 /// on each axis), which takes a third of the time of comparing keys on a large map, and by
 /// comparing otherwise. The packed key is worked out as the voxels come, once, not on every
-/// pass of the sort.
+/// pass of the sort. Before the sort, each axis is repacked from its lowest voxel in as many
+/// bits as its span needs: the sort makes a pass per byte of the key that varies, 3 on the
+/// 30-scan bench log's map instead of 8.
 fn in_voxel_order(voxels: impl Iterator<Item = (Key, Point)>) -> Vec<Point> {
     const HALF: i64 = 1 << 20;
-    const MASK: u64 = (1 << 21) - 1;
-    let pack = |k: &Key| {
-        let [i, j, k] = [k.0, k.1, k.2].map(|c| c as i64 + HALF);
-        let packed = (i as u64) << 42 | (j as u64) << 21 | k as u64;
-        [i, j, k]
+    const BITS: u32 = 21;
+    const MASK: u64 = (1 << BITS) - 1;
+    let fields = |k: &Key| {
+        let fields = [k.0, k.1, k.2].map(|c| c as i64 + HALF);
+        fields
             .iter()
             .all(|c| (0..2 * HALF).contains(c))
-            .then_some(packed)
+            .then(|| fields.map(|c| c as u64))
     };
+    let pack = |[i, j, k]: [u64; 3], widths: [u32; 2]| (i << widths[0] | j) << widths[1] | k;
     let unpack = |v: u64| {
         let c = |shift: u32| ((v >> shift) & MASK) as i64 - HALF;
-        (c(42) as i32, c(21) as i32, c(0) as i32)
+        (c(2 * BITS) as i32, c(BITS) as i32, c(0) as i32)
     };
     let mut packed: Vec<(u64, Point)> = Vec::with_capacity(voxels.size_hint().0);
     let mut far: Vec<(Key, Point)> = Vec::new();
+    let (mut low, mut high) = ([MASK; 3], [0; 3]);
     for (key, point) in voxels {
-        match pack(&key) {
-            Some(v) if far.is_empty() => packed.push((v, point)),
+        match fields(&key) {
+            Some(f) if far.is_empty() => {
+                for a in 0..3 {
+                    low[a] = low[a].min(f[a]);
+                    high[a] = high[a].max(f[a]);
+                }
+                packed.push((pack(f, [BITS, BITS]), point));
+            }
             _ => far.push((key, point)),
         }
     }
     if far.is_empty() {
-        radsort::sort_by_key(&mut packed, |(key, _)| *key);
+        if packed.is_empty() {
+            return Vec::new();
+        }
+        let width = |a: usize| u64::BITS - (high[a] - low[a]).leading_zeros();
+        let widths = [width(1), width(2)];
+        if width(0) + widths[0] + widths[1] <= u32::BITS {
+            for (v, _) in &mut packed {
+                let f = [2 * BITS, BITS, 0].map(|shift| (*v >> shift) & MASK);
+                *v = pack([f[0] - low[0], f[1] - low[1], f[2] - low[2]], widths);
+            }
+            radsort::sort_by_key(&mut packed, |(key, _)| *key as u32);
+        } else {
+            radsort::sort_by_key(&mut packed, |(key, _)| *key);
+        }
         return packed.into_iter().map(|(_, p)| p).collect();
     }
     far.extend(packed.into_iter().map(|(v, p)| (unpack(v), p)));
@@ -207,12 +230,14 @@ mod tests {
     fn voxels_come_out_in_key_order_near_and_far_from_the_origin() {
         use rand::{RngExt, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
-        for spread in [50.0f32, 1e6] {
+        // Keys of 27 bits once repacked, of 60, and too far from the origin to pack.
+        for spread in [50.0f32, 1e5, 1e6] {
             let mut map = VoxelMap::new(0.2);
             let points: Vec<Point> = (0..5000)
                 .map(|_| {
-                    let mut c = || rng.random_range(-spread..spread);
-                    [c(), c(), c(), 1.0]
+                    // Each axis of its own span, and crossing zero.
+                    let mut c = |s: f32| rng.random_range(-s..s / 2.0);
+                    [c(spread), c(spread / 4.0), c(spread / 16.0), 1.0]
                 })
                 .collect();
             map.add(&points);
