@@ -532,6 +532,7 @@ pub fn process_observed<'a>(
         Ok(())
     })?;
     run.drain(true, events)?;
+    run.request_rest()?;
     run.finish_scans()?;
     run.finish(output, started)
 }
@@ -798,6 +799,18 @@ impl Run<'_> {
         Ok(())
     }
 
+    /// Asks the voxel thread for the rest of its cloud once it has every scan, which are all
+    /// on their way: it gathers them while this thread finishes the scans in flight.
+    fn request_rest(&mut self) -> Result<()> {
+        let scans = self.scans + self.in_flight.len();
+        if scans > 0 {
+            self.voxels
+                .request_points(scans)
+                .map_err(|_| self.voxels_stopped())?;
+        }
+        Ok(())
+    }
+
     /// Finishes every scan in flight.
     fn finish_scans(&mut self) -> Result<()> {
         while !self.in_flight.is_empty() {
@@ -974,10 +987,7 @@ impl Run<'_> {
             .clone()
             .unwrap_or_else(|| WORLD_FRAME.to_string());
         if let Some(at) = self.last_scan.take() {
-            // The voxel thread gathers the rest of its cloud while this one publishes the map.
-            self.voxels
-                .request_points()
-                .map_err(|_| self.voxels_stopped())?;
+            // Asked for by `request_rest`.
             if self.map_published_at != self.scans {
                 self.publish_map(&at, &world)?;
             }

@@ -19,8 +19,8 @@ enum Job {
         x: f64,
         y: f64,
     },
-    /// [`VoxelMap::points`], once every scan sent before is in.
-    Rest,
+    /// [`VoxelMap::points`], once scans `1..=after` are in (and before any later one).
+    Rest { after: usize },
 }
 
 /// Jobs the map may have waiting.
@@ -72,27 +72,33 @@ fn serve(
     let mut map = VoxelMap::new(params.size);
     let mut early = BTreeMap::new();
     let mut next = 1;
+    let mut rest_after = None;
     for job in inbox {
         match job {
             Job::Add { scan, points, x, y } => {
                 early.insert(scan, (points, x, y));
-                while let Some((points, x, y)) = early.remove(&next) {
-                    map.add_near(&points, x, y, params.range);
-                    let _ = spent.send(points);
-                    if params.evicts_after(next) {
-                        let behind = map.evict_behind(x, y, params.range, params.every as u32);
-                        if results.send(behind).is_err() {
-                            return;
-                        }
-                    }
-                    next += 1;
-                }
             }
-            Job::Rest => {
+            Job::Rest { after } => rest_after = Some(after),
+        }
+        loop {
+            if rest_after.is_some_and(|after| next > after) {
+                rest_after = None;
                 if results.send(map.points()).is_err() {
                     return;
                 }
             }
+            let Some((points, x, y)) = early.remove(&next) else {
+                break;
+            };
+            map.add_near(&points, x, y, params.range);
+            let _ = spent.send(points);
+            if params.evicts_after(next) {
+                let behind = map.evict_behind(x, y, params.range, params.every as u32);
+                if results.send(behind).is_err() {
+                    return;
+                }
+            }
+            next += 1;
         }
     }
 }
@@ -135,11 +141,12 @@ impl VoxelWorker {
         self.results.recv().map_err(|_| Stopped)
     }
 
-    /// Asks for [`VoxelMap::points`] once the scans sent before are in; [`Self::points`]
-    /// collects them, so that this thread can work in between.
-    pub(crate) fn request_points(&self) -> Result<(), Stopped> {
+    /// Asks for [`VoxelMap::points`] as they are once scans `1..=after` are in, whether or
+    /// not they have been sent yet; [`Self::points`] collects them, after the evictions up to
+    /// scan `after`, so that this thread can work in between.
+    pub(crate) fn request_points(&self, after: usize) -> Result<(), Stopped> {
         match &self.jobs {
-            Some(jobs) => jobs.send(Job::Rest).map_err(|_| Stopped),
+            Some(jobs) => jobs.send(Job::Rest { after }).map_err(|_| Stopped),
             None => Err(Stopped),
         }
     }
@@ -215,6 +222,8 @@ mod tests {
         );
 
         let worker = VoxelWorker::new(params);
+        // Asked for before any scan is in: answered once all are.
+        worker.request_points(scans.len()).unwrap();
         // Each scan from a thread of its own, the later ones started first.
         std::thread::scope(|scope| {
             for s in (0..scans.len()).rev() {
@@ -226,7 +235,6 @@ mod tests {
             .map(|_| worker.evicted().unwrap())
             .collect();
         assert_eq!(direct, threaded);
-        worker.request_points().unwrap();
         assert_eq!(map.points(), worker.points().unwrap());
     }
 }
