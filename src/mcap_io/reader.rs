@@ -110,7 +110,7 @@ struct ReadAhead {
     fetched: std::sync::mpsc::Receiver<Result<Fetched>>,
     recycle: std::sync::mpsc::Sender<Fetched>,
     /// Chunks that arrived before they were asked for.
-    early: HashMap<usize, Fetched>,
+    early: HashMap<usize, Result<Fetched>>,
     path: PathBuf,
 }
 
@@ -118,7 +118,7 @@ impl ReadAhead {
     /// The chunk with summary index `k`.
     fn take(&mut self, k: usize) -> Result<Fetched> {
         if let Some(f) = self.early.remove(&k) {
-            return Ok(f);
+            return f;
         }
         loop {
             let Ok(f) = self.fetched.recv() else {
@@ -131,7 +131,7 @@ impl ReadAhead {
             if f.index == k {
                 return Ok(f);
             }
-            self.early.insert(f.index, f);
+            self.early.insert(f.index, Ok(f));
         }
     }
 }
@@ -398,6 +398,8 @@ impl LogReader {
 
     /// Starts reading and decompressing the chunks, in the order the indexed reader asks for
     /// them, on `readers` threads of `scope`, each holding the next chunk of its share ready.
+    /// The first chunk is read on this thread meanwhile, which has nothing else to do until
+    /// it has it: the threads start on the second.
     fn read_ahead<'scope>(
         &'scope self,
         scope: &'scope std::thread::Scope<'scope, '_>,
@@ -417,7 +419,7 @@ impl LogReader {
             let (sender, order, recycled) = (sender.clone(), order.clone(), recycled.clone());
             scope.spawn(move || {
                 let mut unpacker = super::recover::Unpacker::default();
-                for &k in order.iter().skip(first).step_by(readers) {
+                for &k in order.iter().skip(1 + first).step_by(readers) {
                     let spare = recycled.lock().ok().and_then(|r| r.try_recv().ok());
                     let mut f = spare.unwrap_or_default();
                     let done = self.fetch(k, &mut f, &mut unpacker).map(|()| f);
@@ -427,10 +429,16 @@ impl LogReader {
                 }
             });
         }
+        let mut early = HashMap::new();
+        if let Some(&k) = order.first() {
+            let mut f = Fetched::default();
+            let done = self.fetch(k, &mut f, &mut super::recover::Unpacker::default());
+            early.insert(k, done.map(|()| f));
+        }
         ReadAhead {
             fetched,
             recycle,
-            early: HashMap::new(),
+            early,
             path: self.path.clone(),
         }
     }
