@@ -1,6 +1,7 @@
 //! Reading a log once, in log-time order, with memory bounded by the chunks that overlap in
-//! time (the `mcap` crate's indexed reader over positioned reads). A log without chunk indexes
-//! is read whole, in file order.
+//! time (the `mcap` crate's indexed reader over positioned reads; where no chunks overlap,
+//! straight from each chunk's decompressed records, in the order that reader gives). A log
+//! without chunk indexes is read whole, in file order.
 
 use std::collections::HashMap;
 use std::fs::File;
@@ -279,6 +280,9 @@ impl LogReader {
         if self.summary.chunk_indexes.is_empty() {
             return self.for_each_in_file_order(|m| visit(LogEvent::Message(m)));
         }
+        if let Some(order) = self.disjoint_chunks() {
+            return self.for_each_disjoint(readers, &order, visit);
+        }
         let fail = |e| Error::mcap(&self.path, e);
         let options = IndexedReaderOptions::new().with_record_length_limit(MAX_RECORD_BYTES);
         // The indexed reader is handed each chunk's records decompressed here, where their CRC
@@ -326,14 +330,7 @@ impl LogReader {
                                 &fetched.unpacked
                             }
                             Err(fault) => {
-                                let lost = message_count(message_indexes);
-                                visit(LogEvent::Damaged(format!(
-                                    "chunk at byte offset {} ({lost} messages, log time {:.6} .. \
-                                     {:.6} s): {fault}; its messages are skipped",
-                                    index.chunk_start_offset,
-                                    index.message_start_time as f64 / 1e9,
-                                    index.message_end_time as f64 / 1e9,
-                                )))?;
+                                visit(LogEvent::Damaged(damaged(index, message_indexes, fault)))?;
                                 skipped = skipped_records(length);
                                 &skipped
                             }
@@ -377,6 +374,143 @@ impl LogReader {
             }
             Ok(())
         })
+    }
+
+    /// The chunks in the order the indexed reader asks for them (by their first log time, then
+    /// their place), if none of them starts before the one before it ends. The indexed reader
+    /// then never holds two at once, and yields each one's messages by log time and, at equal
+    /// times, in file order — which [`Self::for_each_disjoint`] does from the decompressed
+    /// records themselves, without copying them into the reader first.
+    fn disjoint_chunks(&self) -> Option<Vec<usize>> {
+        let chunks = &self.summary.chunk_indexes;
+        let mut order: Vec<usize> = (0..chunks.len()).collect();
+        order.sort_by_key(|&k| (chunks[k].message_start_time, chunks[k].chunk_start_offset));
+        order
+            .windows(2)
+            .all(|w| chunks[w[1]].message_start_time >= chunks[w[0]].message_end_time)
+            .then_some(order)
+    }
+
+    /// [`Self::for_each_read_ahead`] over chunks `order` that do not overlap in time.
+    fn for_each_disjoint(
+        &self,
+        readers: usize,
+        order: &[usize],
+        mut visit: impl FnMut(LogEvent<'_>) -> Result<()>,
+    ) -> Result<()> {
+        std::thread::scope(|scope| {
+            let mut chunks = if readers > 0 {
+                Chunks::Ahead(self.read_ahead(scope, readers))
+            } else {
+                Chunks::Here(Box::default())
+            };
+            let mut messages = Vec::new();
+            for &k in order {
+                let index = &self.summary.chunk_indexes[k];
+                let fetched = chunks.take(self, k)?;
+                let (record, message_indexes) = fetched.raw.split_at(index.chunk_length as usize);
+                match &fetched.records {
+                    Ok(()) => {
+                        visit(LogEvent::Chunk(RawChunk {
+                            index,
+                            record,
+                            message_indexes,
+                        }))?;
+                        self.visit_messages(index, &fetched.unpacked, &mut messages, &mut visit)?;
+                    }
+                    Err(fault) => visit(LogEvent::Damaged(damaged(index, message_indexes, fault)))?,
+                }
+                chunks.recycle(fetched);
+            }
+            Ok(())
+        })
+    }
+
+    /// Visits the messages among a chunk's decompressed `records` by log time, and at equal
+    /// times in file order, as the indexed reader yields them. `messages` is a buffer kept
+    /// from chunk to chunk.
+    fn visit_messages(
+        &self,
+        index: &ChunkIndex,
+        records: &[u8],
+        messages: &mut Vec<(u64, usize, usize)>,
+        visit: &mut impl FnMut(LogEvent<'_>) -> Result<()>,
+    ) -> Result<()> {
+        /// A message record's channel id, sequence, log time and publish time.
+        const HEADER: usize = 2 + 4 + 8 + 8;
+        let bad = |at: usize, what: &str| Error::Log {
+            path: self.path.clone(),
+            message: format!(
+                "chunk at byte offset {}: record at byte {at} of its {} bytes of records {what}",
+                index.chunk_start_offset,
+                records.len()
+            ),
+        };
+        if records.len() as u64 != index.uncompressed_size {
+            return Err(Error::Log {
+                path: self.path.clone(),
+                message: format!(
+                    "chunk at byte offset {}: {} bytes of records, not {}",
+                    index.chunk_start_offset,
+                    records.len(),
+                    index.uncompressed_size
+                ),
+            });
+        }
+        messages.clear();
+        let mut in_order = true;
+        let mut at = 0;
+        while at < records.len() {
+            let Some((&[opcode], rest)) = records[at..].split_first_chunk() else {
+                unreachable!("at < records.len()")
+            };
+            let Some((len, rest)) = rest.split_first_chunk() else {
+                return Err(bad(at, "is cut short"));
+            };
+            let len = u64::from_le_bytes(*len);
+            if len > MAX_RECORD_BYTES as u64 || len > rest.len() as u64 {
+                return Err(bad(
+                    at,
+                    &format!("claims {len} bytes, past the chunk's end"),
+                ));
+            }
+            let body = at + 9..at + 9 + len as usize;
+            if opcode == mcap::records::op::MESSAGE {
+                if body.len() < HEADER {
+                    return Err(bad(at, "is a message too short for its header"));
+                }
+                let log_time =
+                    u64::from_le_bytes(records[body.start + 6..][..8].try_into().unwrap());
+                in_order &= messages.last().is_none_or(|&(t, _, _)| t <= log_time);
+                messages.push((log_time, body.start, body.end));
+            }
+            at = body.end;
+        }
+        if !in_order {
+            messages.sort_by_key(|&(log_time, start, _)| (log_time, start));
+        }
+        for &(log_time, start, end) in messages.iter() {
+            let body = &records[start..end];
+            let channel_id = u16::from_le_bytes(body[..2].try_into().unwrap());
+            let channel = self
+                .summary
+                .channels
+                .get(&channel_id)
+                .ok_or_else(|| Error::Log {
+                    path: self.path.clone(),
+                    message: format!(
+                        "message at log time {log_time} names unknown channel {channel_id}"
+                    ),
+                })?;
+            visit(LogEvent::Message(InputMessage {
+                channel,
+                sequence: u32::from_le_bytes(body[2..6].try_into().unwrap()),
+                log_time,
+                publish_time: u64::from_le_bytes(body[14..22].try_into().unwrap()),
+                data: &body[HEADER..],
+            }))?;
+        }
+        Ok(())
     }
 
     /// Reads chunk `k` of the summary into `f` and decompresses its records.
@@ -550,6 +684,18 @@ impl LogReader {
 
 /// `len` bytes of chunk records holding no message: one record of a private opcode, which
 /// readers skip (or zeros, too short for a record).
+/// What a damaged chunk (its index, its message indexes as stored, and what is wrong) loses.
+fn damaged(index: &ChunkIndex, message_indexes: &[u8], fault: &str) -> String {
+    let lost = message_count(message_indexes);
+    format!(
+        "chunk at byte offset {} ({lost} messages, log time {:.6} .. {:.6} s): {fault}; its \
+         messages are skipped",
+        index.chunk_start_offset,
+        index.message_start_time as f64 / 1e9,
+        index.message_end_time as f64 / 1e9,
+    )
+}
+
 fn skipped_records(len: usize) -> Vec<u8> {
     let mut out = vec![0u8; len];
     if len >= 9 {
@@ -591,5 +737,99 @@ fn owned_channel(channel: &mcap::Channel<'_>) -> mcap::Channel<'static> {
         }),
         message_encoding: channel.message_encoding.clone(),
         metadata: channel.metadata.clone(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A log whose chunks hold messages at `chunks`' log times, one chunk each, in that order,
+    /// compressed with zstd or not. Each message's sequence number is its place in the file.
+    fn write_log(path: &Path, chunks: &[&[u64]], compression: Option<mcap::Compression>) {
+        let file = std::io::BufWriter::new(File::create(path).unwrap());
+        let mut log = mcap::WriteOptions::new()
+            .compression(compression)
+            .chunk_size(None)
+            .create(file)
+            .unwrap();
+        let schema = log.add_schema("s", "ros2msg", b"uint8 x").unwrap();
+        let channel = log
+            .add_channel(schema, "/t", "cdr", &Default::default())
+            .unwrap();
+        let mut sequence = 0;
+        for chunk in chunks {
+            for &log_time in *chunk {
+                let header = mcap::records::MessageHeader {
+                    channel_id: channel,
+                    sequence,
+                    log_time,
+                    publish_time: log_time + 1,
+                };
+                log.write_to_known_channel(&header, &sequence.to_le_bytes())
+                    .unwrap();
+                sequence += 1;
+            }
+            log.flush().unwrap();
+        }
+        log.finish().unwrap();
+    }
+
+    #[test]
+    fn messages_come_by_log_time_then_file_order_however_the_chunks_lie() {
+        let cases: [&[&[u64]]; 4] = [
+            // Apart, with a time shared across a chunk boundary: read chunk by chunk.
+            &[&[0, 10, 20], &[20, 30], &[40]],
+            // Out of order within a chunk, with ties.
+            &[&[0, 30, 10, 10, 5], &[30, 40]],
+            // Overlapping: the mcap crate's reader merges them.
+            &[&[0, 50], &[10, 60], &[5, 70]],
+            // Written out of time order, apart once sorted by time.
+            &[&[20, 30], &[0, 10]],
+        ];
+        let dir = tempfile::tempdir().unwrap();
+        for (n, chunks) in cases.iter().enumerate() {
+            for compression in [None, Some(mcap::Compression::Zstd)] {
+                let path = dir.path().join(format!("{n}.mcap"));
+                write_log(&path, chunks, compression);
+                let mut expected: Vec<(u32, u64)> = chunks
+                    .iter()
+                    .flat_map(|c| c.iter())
+                    .enumerate()
+                    .map(|(i, &t)| (i as u32, t))
+                    .collect();
+                expected.sort_by_key(|&(_, t)| t);
+                let reader = LogReader::open(&path).unwrap();
+                assert_eq!(
+                    reader.disjoint_chunks().is_some(),
+                    n != 2,
+                    "case {n}: which chunks are apart"
+                );
+                for readers in [0, 1, 2] {
+                    let mut seen = Vec::new();
+                    let mut chunks_seen = 0;
+                    reader
+                        .for_each_read_ahead(readers, |event| {
+                            match event {
+                                LogEvent::Chunk(_) => chunks_seen += 1,
+                                LogEvent::Message(m) => {
+                                    assert_eq!(m.data, m.sequence.to_le_bytes());
+                                    assert_eq!(m.publish_time, m.log_time + 1);
+                                    assert_eq!(m.channel.topic, "/t");
+                                    seen.push((m.sequence, m.log_time));
+                                }
+                                LogEvent::Damaged(d) => panic!("{d}"),
+                            }
+                            Ok(())
+                        })
+                        .unwrap();
+                    assert_eq!(
+                        seen, expected,
+                        "case {n}, {readers} readers, {compression:?}"
+                    );
+                    assert_eq!(chunks_seen, chunks.len());
+                }
+            }
+        }
     }
 }

@@ -1015,7 +1015,13 @@ impl Run<'_> {
             });
         }
         // The scan state is freed on another thread while the log goes to disk.
-        let state = (self.voxels, self.mapper, self.buffers, self.tf, self.trajectory);
+        let state = (
+            self.voxels,
+            self.mapper,
+            self.buffers,
+            self.tf,
+            self.trajectory,
+        );
         let output_bytes = std::thread::scope(|scope| {
             scope.spawn(move || drop(state));
             self.log.finish()
