@@ -23,6 +23,20 @@ pub const OCCUPIED: i8 = 100;
 /// A cell of the world lattice: cell `(i, j)` covers `[i·r, (i+1)·r) × [j·r, (j+1)·r)`.
 pub type Cell = (i64, i64);
 
+/// `n` zeros, written now. `vec![0; n]` asks the allocator for zeroed memory, which comes
+/// from the kernel untouched: a page of it that is read before it is written maps the shared
+/// zero page, and the write after it faults again and flushes the other cores' TLBs, an
+/// interrupt to each (`perf`: 3.5% of `process`'s CPU went to these, in the grids read and
+/// written cell by cell).
+pub(crate) fn zeroed<T: Copy + Default>(n: usize) -> Vec<T> {
+    let mut v = Vec::with_capacity(n);
+    // Opaque to the optimiser, which would otherwise make the allocation and the zeroing
+    // below one zeroed allocation again.
+    std::hint::black_box(&mut v);
+    v.resize(n, T::default());
+    v
+}
+
 /// The cell of world point `(x, y)` at resolution `r`.
 ///
 /// ```
@@ -154,6 +168,13 @@ impl GridWindow {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn zeroed_gives_as_many_zeros_as_asked_for() {
+        assert_eq!(zeroed::<u16>(300_000), vec![0u16; 300_000]);
+        assert_eq!(zeroed::<u64>(3).capacity(), 3);
+        assert!(zeroed::<u8>(0).is_empty());
+    }
 
     #[test]
     fn a_centred_window_puts_the_sensor_cell_in_the_middle() {

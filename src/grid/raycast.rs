@@ -421,7 +421,7 @@ impl EndCells {
     /// `centre`.
     fn reset(&mut self, len: usize, centre: i64) {
         if self.cells.len() != len {
-            self.cells = vec![0; len];
+            self.cells = super::zeroed(len);
         } else if !self.clean {
             self.cells.fill(0);
         }
@@ -567,7 +567,7 @@ pub fn scan_evidence(
     let marks = walks
         .par_chunks(chunk)
         .map(|walks| {
-            let mut marks = vec![0u8; window.len()];
+            let mut marks = super::zeroed(window.len());
             let starts = walks.iter().filter_map(|&(index, z_lo, z_hi)| {
                 let end_cell = window.cell(index);
                 let (eu, ev) = (
@@ -586,7 +586,7 @@ pub fn scan_evidence(
             marks
         })
         .reduce(
-            || vec![0u8; window.len()],
+            || super::zeroed(window.len()),
             |mut a, b| {
                 for (x, y) in a.iter_mut().zip(b) {
                     *x |= y;
@@ -595,7 +595,7 @@ pub fn scan_evidence(
             },
         );
     let mut marks = if marks.is_empty() {
-        vec![0u8; window.len()]
+        super::zeroed(window.len())
     } else {
         marks
     };

@@ -36,8 +36,8 @@ impl EvidenceWindows {
     /// For each size N with at least N scans seen: N and the log-odds of the last N scans
     /// combined on `window` (hits and misses summed, then clamped).
     pub fn grids(&self, window: &GridWindow, logodds: &LogOdds) -> Vec<(usize, Vec<i8>)> {
-        let mut hits = vec![0u16; window.len()];
-        let mut misses = vec![0u16; window.len()];
+        let mut hits = super::zeroed::<u16>(window.len());
+        let mut misses = super::zeroed::<u16>(window.len());
         // A cell's value depends only on its two counts, each at most the longest window.
         let side = self.history.len() + 1;
         let mut values = vec![UNKNOWN; side * side];
