@@ -272,6 +272,19 @@ impl LogReader {
     pub fn for_each_read_ahead(
         &self,
         readers: usize,
+        visit: impl FnMut(LogEvent<'_>) -> Result<()>,
+    ) -> Result<()> {
+        self.for_each_read_ahead_of(None, readers, visit)
+    }
+
+    /// [`for_each_read_ahead`](Self::for_each_read_ahead), skipping the chunks whose message
+    /// indexes show none of `topics`' messages where the chunks left do not overlap in time
+    /// (the other messages of the chunks read are visited too). A pass that wants a few topics
+    /// of a log then leaves the rest undecompressed: the input's chunks of a processed log.
+    pub fn for_each_read_ahead_of(
+        &self,
+        topics: Option<&[&str]>,
+        readers: usize,
         mut visit: impl FnMut(LogEvent<'_>) -> Result<()>,
     ) -> Result<()> {
         if self.recovered.is_some() {
@@ -280,7 +293,18 @@ impl LogReader {
         if self.summary.chunk_indexes.is_empty() {
             return self.for_each_in_file_order(|m| visit(LogEvent::Message(m)));
         }
-        if let Some(order) = self.disjoint_chunks() {
+        let mut order = self.chunk_order();
+        if let Some(topics) = topics {
+            let wanted: Vec<u16> = (self.summary.channels.values())
+                .filter(|c| topics.contains(&c.topic.as_str()))
+                .map(|c| c.id)
+                .collect();
+            order.retain(|&k| {
+                let indexes = &self.summary.chunk_indexes[k].message_index_offsets;
+                indexes.is_empty() || wanted.iter().any(|id| indexes.contains_key(id))
+            });
+        }
+        if self.are_apart(&order) {
             return self.for_each_disjoint(readers, &order, visit);
         }
         let fail = |e| Error::mcap(&self.path, e);
@@ -302,7 +326,7 @@ impl LogReader {
         let mut reader = IndexedReader::new_with_options(&plain, options).map_err(fail)?;
         std::thread::scope(|scope| {
             let mut chunks = if readers > 0 {
-                Chunks::Ahead(self.read_ahead(scope, readers))
+                Chunks::Ahead(self.read_ahead(scope, readers, self.chunk_order()))
             } else {
                 Chunks::Here(Box::default())
             };
@@ -376,19 +400,25 @@ impl LogReader {
         })
     }
 
-    /// The chunks in the order the indexed reader asks for them (by their first log time, then
-    /// their place), if none of them starts before the one before it ends. The indexed reader
-    /// then never holds two at once, and yields each one's messages by log time and, at equal
-    /// times, in file order — which [`Self::for_each_disjoint`] does from the decompressed
-    /// records themselves, without copying them into the reader first.
-    fn disjoint_chunks(&self) -> Option<Vec<usize>> {
+    /// Whether none of the chunks `order` (in [`Self::chunk_order`]) starts before the one
+    /// before it ends. The indexed reader then never holds two at once, and yields each one's
+    /// messages by log time and, at equal times, in file order — which
+    /// [`Self::for_each_disjoint`] does from the decompressed records themselves, without
+    /// copying them into the reader first.
+    fn are_apart(&self, order: &[usize]) -> bool {
+        let chunks = &self.summary.chunk_indexes;
+        order
+            .windows(2)
+            .all(|w| chunks[w[1]].message_start_time >= chunks[w[0]].message_end_time)
+    }
+
+    /// The chunks in the order the indexed reader asks for them: by their first log time, then
+    /// their place.
+    fn chunk_order(&self) -> Vec<usize> {
         let chunks = &self.summary.chunk_indexes;
         let mut order: Vec<usize> = (0..chunks.len()).collect();
         order.sort_by_key(|&k| (chunks[k].message_start_time, chunks[k].chunk_start_offset));
         order
-            .windows(2)
-            .all(|w| chunks[w[1]].message_start_time >= chunks[w[0]].message_end_time)
-            .then_some(order)
     }
 
     /// [`Self::for_each_read_ahead`] over chunks `order` that do not overlap in time.
@@ -400,7 +430,7 @@ impl LogReader {
     ) -> Result<()> {
         std::thread::scope(|scope| {
             let mut chunks = if readers > 0 {
-                Chunks::Ahead(self.read_ahead(scope, readers))
+                Chunks::Ahead(self.read_ahead(scope, readers, order.to_vec()))
             } else {
                 Chunks::Here(Box::default())
             };
@@ -538,10 +568,8 @@ impl LogReader {
         &'scope self,
         scope: &'scope std::thread::Scope<'scope, '_>,
         readers: usize,
+        order: Vec<usize>,
     ) -> ReadAhead {
-        let chunks = &self.summary.chunk_indexes;
-        let mut order: Vec<usize> = (0..chunks.len()).collect();
-        order.sort_by_key(|&k| (chunks[k].message_start_time, chunks[k].chunk_start_offset));
         let (sender, fetched) = std::sync::mpsc::sync_channel(0);
         let (recycle, recycled) = std::sync::mpsc::channel::<Fetched>();
         // Shared by the reading threads, which outlive this call.
@@ -776,6 +804,66 @@ mod tests {
     }
 
     #[test]
+    fn a_pass_over_some_topics_skips_the_chunks_without_them() {
+        // Chunks of /a, of /b, and of both, apart in time.
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("topics.mcap");
+        let file = std::io::BufWriter::new(File::create(&path).unwrap());
+        let mut log = mcap::WriteOptions::new()
+            .chunk_size(None)
+            .create(file)
+            .unwrap();
+        let schema = log.add_schema("s", "ros2msg", b"uint8 x").unwrap();
+        let a = log
+            .add_channel(schema, "/a", "cdr", &Default::default())
+            .unwrap();
+        let b = log
+            .add_channel(schema, "/b", "cdr", &Default::default())
+            .unwrap();
+        let chunks: [&[(u16, u64)]; 4] =
+            [&[(a, 0), (a, 1)], &[(b, 2)], &[(b, 3), (a, 4)], &[(b, 5)]];
+        for (sequence, chunk) in chunks.iter().enumerate() {
+            for &(channel_id, log_time) in *chunk {
+                let header = mcap::records::MessageHeader {
+                    channel_id,
+                    sequence: sequence as u32,
+                    log_time,
+                    publish_time: log_time,
+                };
+                log.write_to_known_channel(&header, &[1]).unwrap();
+            }
+            log.flush().unwrap();
+        }
+        log.finish().unwrap();
+        let reader = LogReader::open(&path).unwrap();
+        for (topics, chunks_read, times) in [
+            (Some(&["/a"][..]), 2, vec![0, 1, 3, 4]),
+            (Some(&["/b"][..]), 3, vec![2, 3, 4, 5]),
+            (Some(&[][..]), 0, vec![]),
+            (None, 4, vec![0, 1, 2, 3, 4, 5]),
+        ] {
+            for readers in [0, 1, 2] {
+                let (mut read, mut seen) = (0, Vec::new());
+                reader
+                    .for_each_read_ahead_of(topics, readers, |event| {
+                        match event {
+                            LogEvent::Chunk(_) => read += 1,
+                            LogEvent::Message(m) => seen.push(m.log_time),
+                            LogEvent::Damaged(d) => panic!("{d}"),
+                        }
+                        Ok(())
+                    })
+                    .unwrap();
+                assert_eq!(
+                    (read, &seen),
+                    (chunks_read, &times),
+                    "{topics:?}, {readers} readers"
+                );
+            }
+        }
+    }
+
+    #[test]
     fn messages_come_by_log_time_then_file_order_however_the_chunks_lie() {
         let cases: [&[&[u64]]; 4] = [
             // Apart, with a time shared across a chunk boundary: read chunk by chunk.
@@ -801,7 +889,7 @@ mod tests {
                 expected.sort_by_key(|&(_, t)| t);
                 let reader = LogReader::open(&path).unwrap();
                 assert_eq!(
-                    reader.disjoint_chunks().is_some(),
+                    reader.are_apart(&reader.chunk_order()),
                     n != 2,
                     "case {n}: which chunks are apart"
                 );

@@ -95,7 +95,13 @@ pub fn view(
         ..TfParams::default()
     });
     let mut clouds: HashMap<u64, Cloud> = HashMap::new();
-    reader.for_each_read_ahead(READERS, |event| {
+    // Only the chunks holding these are read: a processed log's own chunks are left alone.
+    let wanted = [
+        names::TF_TOPIC,
+        names::TF_STATIC_TOPIC,
+        cloud_topic.as_str(),
+    ];
+    reader.for_each_read_ahead_of(Some(&wanted), READERS, |event| {
         let message = match event {
             LogEvent::Message(message) => message,
             LogEvent::Damaged(fault) => {
