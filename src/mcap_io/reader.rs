@@ -340,24 +340,13 @@ impl LogReader {
                             });
                         };
                         let index = &self.summary.chunk_indexes[k];
-                        let fetched = chunks.take(self, k)?;
-                        let (record, message_indexes) =
-                            fetched.raw.split_at(index.chunk_length as usize);
+                        let (fetched, whole) = self.take_chunk(k, &mut chunks, &mut visit)?;
                         let skipped;
-                        let records = match &fetched.records {
-                            Ok(()) => {
-                                visit(LogEvent::Chunk(RawChunk {
-                                    index,
-                                    record,
-                                    message_indexes,
-                                }))?;
-                                &fetched.unpacked
-                            }
-                            Err(fault) => {
-                                visit(LogEvent::Damaged(damaged(index, message_indexes, fault)))?;
-                                skipped = skipped_records(length);
-                                &skipped
-                            }
+                        let records = if whole {
+                            &fetched.unpacked
+                        } else {
+                            skipped = skipped_records(length);
+                            &skipped
                         };
                         if records.len() != length {
                             return Err(Error::Log {
@@ -437,23 +426,37 @@ impl LogReader {
             let mut messages = Vec::new();
             for &k in order {
                 let index = &self.summary.chunk_indexes[k];
-                let fetched = chunks.take(self, k)?;
-                let (record, message_indexes) = fetched.raw.split_at(index.chunk_length as usize);
-                match &fetched.records {
-                    Ok(()) => {
-                        visit(LogEvent::Chunk(RawChunk {
-                            index,
-                            record,
-                            message_indexes,
-                        }))?;
-                        self.visit_messages(index, &fetched.unpacked, &mut messages, &mut visit)?;
-                    }
-                    Err(fault) => visit(LogEvent::Damaged(damaged(index, message_indexes, fault)))?,
+                let (fetched, whole) = self.take_chunk(k, &mut chunks, &mut visit)?;
+                if whole {
+                    self.visit_messages(index, &fetched.unpacked, &mut messages, &mut visit)?;
                 }
                 chunks.recycle(fetched);
             }
             Ok(())
         })
+    }
+
+    /// Chunk `k` of the summary, from `chunks`, once `visit` has seen it: as stored, if its
+    /// records are whole (then `true`), or as damaged.
+    fn take_chunk(
+        &self,
+        k: usize,
+        chunks: &mut Chunks,
+        visit: &mut impl FnMut(LogEvent<'_>) -> Result<()>,
+    ) -> Result<(Fetched, bool)> {
+        let index = &self.summary.chunk_indexes[k];
+        let fetched = chunks.take(self, k)?;
+        let (record, message_indexes) = fetched.raw.split_at(index.chunk_length as usize);
+        match &fetched.records {
+            Ok(()) => visit(LogEvent::Chunk(RawChunk {
+                index,
+                record,
+                message_indexes,
+            }))?,
+            Err(fault) => visit(LogEvent::Damaged(damaged(index, message_indexes, fault)))?,
+        }
+        let whole = fetched.records.is_ok();
+        Ok((fetched, whole))
     }
 
     /// Visits the messages among a chunk's decompressed `records` by log time, and at equal
@@ -772,9 +775,15 @@ fn owned_channel(channel: &mcap::Channel<'_>) -> mcap::Channel<'static> {
 mod tests {
     use super::*;
 
-    /// A log whose chunks hold messages at `chunks`' log times, one chunk each, in that order,
-    /// compressed with zstd or not. Each message's sequence number is its place in the file.
-    fn write_log(path: &Path, chunks: &[&[u64]], compression: Option<mcap::Compression>) {
+    /// A log of `topics` whose chunks hold `chunks`' messages (topic, log time), one chunk
+    /// each, in that order, compressed with zstd or not. Each message's sequence number is its
+    /// place in the file, and its data that number.
+    fn write_log(
+        path: &Path,
+        topics: &[&str],
+        chunks: &[Vec<(usize, u64)>],
+        compression: Option<mcap::Compression>,
+    ) {
         let file = std::io::BufWriter::new(File::create(path).unwrap());
         let mut log = mcap::WriteOptions::new()
             .compression(compression)
@@ -782,14 +791,17 @@ mod tests {
             .create(file)
             .unwrap();
         let schema = log.add_schema("s", "ros2msg", b"uint8 x").unwrap();
-        let channel = log
-            .add_channel(schema, "/t", "cdr", &Default::default())
-            .unwrap();
-        let mut sequence = 0;
+        let channels: Vec<u16> = (topics.iter())
+            .map(|t| {
+                log.add_channel(schema, t, "cdr", &Default::default())
+                    .unwrap()
+            })
+            .collect();
+        let mut sequence = 0u32;
         for chunk in chunks {
-            for &log_time in *chunk {
+            for &(topic, log_time) in chunk {
                 let header = mcap::records::MessageHeader {
-                    channel_id: channel,
+                    channel_id: channels[topic],
                     sequence,
                     log_time,
                     publish_time: log_time + 1,
@@ -808,33 +820,13 @@ mod tests {
         // Chunks of /a, of /b, and of both, apart in time.
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("topics.mcap");
-        let file = std::io::BufWriter::new(File::create(&path).unwrap());
-        let mut log = mcap::WriteOptions::new()
-            .chunk_size(None)
-            .create(file)
-            .unwrap();
-        let schema = log.add_schema("s", "ros2msg", b"uint8 x").unwrap();
-        let a = log
-            .add_channel(schema, "/a", "cdr", &Default::default())
-            .unwrap();
-        let b = log
-            .add_channel(schema, "/b", "cdr", &Default::default())
-            .unwrap();
-        let chunks: [&[(u16, u64)]; 4] =
-            [&[(a, 0), (a, 1)], &[(b, 2)], &[(b, 3), (a, 4)], &[(b, 5)]];
-        for (sequence, chunk) in chunks.iter().enumerate() {
-            for &(channel_id, log_time) in *chunk {
-                let header = mcap::records::MessageHeader {
-                    channel_id,
-                    sequence: sequence as u32,
-                    log_time,
-                    publish_time: log_time,
-                };
-                log.write_to_known_channel(&header, &[1]).unwrap();
-            }
-            log.flush().unwrap();
-        }
-        log.finish().unwrap();
+        let chunks = [
+            vec![(0, 0), (0, 1)],
+            vec![(1, 2)],
+            vec![(1, 3), (0, 4)],
+            vec![(1, 5)],
+        ];
+        write_log(&path, &["/a", "/b"], &chunks, None);
         let reader = LogReader::open(&path).unwrap();
         for (topics, chunks_read, times) in [
             (Some(&["/a"][..]), 2, vec![0, 1, 3, 4]),
@@ -879,7 +871,10 @@ mod tests {
         for (n, chunks) in cases.iter().enumerate() {
             for compression in [None, Some(mcap::Compression::Zstd)] {
                 let path = dir.path().join(format!("{n}.mcap"));
-                write_log(&path, chunks, compression);
+                let in_chunks: Vec<Vec<(usize, u64)>> = (chunks.iter())
+                    .map(|c| c.iter().map(|&t| (0, t)).collect())
+                    .collect();
+                write_log(&path, &["/t"], &in_chunks, compression);
                 let mut expected: Vec<(u32, u64)> = chunks
                     .iter()
                     .flat_map(|c| c.iter())
