@@ -293,7 +293,8 @@ impl LogReader {
         if self.summary.chunk_indexes.is_empty() {
             return self.for_each_in_file_order(|m| visit(LogEvent::Message(m)));
         }
-        let mut order = self.chunk_order();
+        let all = self.chunk_order();
+        let mut order = all.clone();
         if let Some(topics) = topics {
             let wanted: Vec<u16> = (self.summary.channels.values())
                 .filter(|c| topics.contains(&c.topic.as_str()))
@@ -326,7 +327,7 @@ impl LogReader {
         let mut reader = IndexedReader::new_with_options(&plain, options).map_err(fail)?;
         std::thread::scope(|scope| {
             let mut chunks = if readers > 0 {
-                Chunks::Ahead(self.read_ahead(scope, readers, self.chunk_order()))
+                Chunks::Ahead(self.read_ahead(scope, readers, all))
             } else {
                 Chunks::Here(Box::default())
             };
@@ -348,16 +349,7 @@ impl LogReader {
                             skipped = skipped_records(length);
                             &skipped
                         };
-                        if records.len() != length {
-                            return Err(Error::Log {
-                                path: self.path.clone(),
-                                message: format!(
-                                    "chunk at byte offset {}: {} bytes of records, not {length}",
-                                    index.chunk_start_offset,
-                                    records.len()
-                                ),
-                            });
-                        }
+                        self.check_records(index, records.len(), length as u64)?;
                         reader
                             .insert_chunk_record_data(offset, records)
                             .map_err(fail)?;
@@ -459,6 +451,20 @@ impl LogReader {
         Ok((fetched, whole))
     }
 
+    /// Fails unless chunk `index`'s records are `want` bytes long, as its index says.
+    fn check_records(&self, index: &ChunkIndex, len: usize, want: u64) -> Result<()> {
+        if len as u64 == want {
+            return Ok(());
+        }
+        Err(Error::Log {
+            path: self.path.clone(),
+            message: format!(
+                "chunk at byte offset {}: {len} bytes of records, not {want}",
+                index.chunk_start_offset
+            ),
+        })
+    }
+
     /// Visits the messages among a chunk's decompressed `records` by log time, and at equal
     /// times in file order, as the indexed reader yields them. `messages` is a buffer kept
     /// from chunk to chunk.
@@ -479,17 +485,7 @@ impl LogReader {
                 records.len()
             ),
         };
-        if records.len() as u64 != index.uncompressed_size {
-            return Err(Error::Log {
-                path: self.path.clone(),
-                message: format!(
-                    "chunk at byte offset {}: {} bytes of records, not {}",
-                    index.chunk_start_offset,
-                    records.len(),
-                    index.uncompressed_size
-                ),
-            });
-        }
+        self.check_records(index, records.len(), index.uncompressed_size)?;
         messages.clear();
         let mut in_order = true;
         let mut at = 0;

@@ -779,12 +779,7 @@ impl LogWriter {
         self.sink.out.flush().map_err(|e| self.io_error(e))?;
         let size = self.sink.position;
         drop(self.sink);
-        // The buffers are freed on another thread while the file goes to disk.
-        let buffers = (self.chunk, self.spare, self.returned, self.pending);
-        std::thread::scope(|scope| {
-            scope.spawn(move || drop(buffers));
-            self.file.commit()
-        })?;
+        self.file.commit()?;
         Ok(size)
     }
 

@@ -1014,18 +1014,7 @@ impl Run<'_> {
                 },
             });
         }
-        // The scan state is freed on another thread while the log goes to disk.
-        let state = (
-            self.voxels,
-            self.mapper,
-            self.buffers,
-            self.tf,
-            self.trajectory,
-        );
-        let output_bytes = std::thread::scope(|scope| {
-            scope.spawn(move || drop(state));
-            self.log.finish()
-        })?;
+        let output_bytes = self.log.finish()?;
         let pictures = self.pictures.as_ref().map_or(0, |p| p.written());
         let png_dir = self.pictures.map(|p| p.commit()).transpose()?;
         let seconds = started.elapsed().as_secs_f64();
