@@ -16,7 +16,8 @@ pub struct TfParams {
     /// How far past the first or last sample of a moving transform a lookup may reach, using
     /// that sample, in ns. Default 50 ms.
     pub tolerance_ns: u64,
-    /// How much history each moving transform keeps, in ns. Default 30 s.
+    /// How much history each moving transform keeps, in ns: samples older than this before
+    /// its newest are dropped (but the last two). Default 30 s; `u64::MAX` keeps them all.
     pub history_ns: u64,
 }
 
@@ -146,8 +147,10 @@ impl TfBuffer {
             } else {
                 edge.samples.insert(at, (stamp, iso));
             }
+            // Samples are by stamp, so the difference cannot wrap; `history_ns` may be
+            // `u64::MAX` (keep every sample).
             let newest = edge.samples.back().map_or(0, |s| s.0);
-            while edge.samples.len() > 2 && edge.samples[0].0 + self.params.history_ns < newest {
+            while edge.samples.len() > 2 && newest - edge.samples[0].0 > self.params.history_ns {
                 edge.samples.pop_front();
             }
         }
@@ -164,6 +167,29 @@ impl TfBuffer {
             chain.push(edge.parent.clone());
         }
         chain
+    }
+
+    /// The longest interval between the last two samples of the moving transforms from
+    /// `source` up to its ancestor `target`, in ns: how long the next sample may take to come.
+    /// `Some(0)` if every transform on the way is static or `target` is no ancestor; `None` if
+    /// a moving one has a single sample so far, so its rate is not known yet.
+    pub fn sample_interval(&self, source: &str, target: &str) -> Option<u64> {
+        let chain = self.chain(source.trim_start_matches('/'));
+        let Some(depth) = chain
+            .iter()
+            .position(|f| f == target.trim_start_matches('/'))
+        else {
+            return Some(0);
+        };
+        chain[..depth]
+            .iter()
+            .map(|child| &self.edges[child])
+            .filter(|edge| !edge.is_static)
+            .map(|edge| match edge.samples.len() {
+                n @ 2.. => Some(edge.samples[n - 1].0 - edge.samples[n - 2].0),
+                _ => None,
+            })
+            .try_fold(0, |longest, interval| Some(longest.max(interval?)))
     }
 
     /// The frames fixed (by `/tf_static`) directly below `parent`, each with
@@ -328,7 +354,90 @@ mod tests {
         assert!(buffer.covers("lidar", "world", 2_000_000_000));
         assert!(!buffer.covers("lidar", "world", 2_000_000_001));
         assert!(!buffer.covers("lidar", "map", 0), "map is not an ancestor");
+        assert_eq!(
+            buffer.sample_interval("lidar", "world"),
+            Some(1_000_000_000)
+        );
+        assert_eq!(buffer.sample_interval("lidar", "base"), Some(0), "static");
+        assert_eq!(
+            buffer.sample_interval("lidar", "map"),
+            Some(0),
+            "no ancestor"
+        );
+        let _ = buffer.insert(&tf("world", "other", 0, at(0.0, 0.0)), false);
+        assert_eq!(buffer.sample_interval("other", "world"), None, "one sample");
         assert_eq!(buffer.root_of("lidar"), "world");
+    }
+
+    /// Issue 18: `history_ns: u64::MAX` wrapped the eviction test around, so a log stamped at a
+    /// real date kept only its last two samples.
+    #[test]
+    fn an_unbounded_history_keeps_every_sample_of_a_log_at_a_real_date() {
+        let start = 1_700_000_000 * 1_000_000_000;
+        let mut buffer = TfBuffer::new(TfParams {
+            history_ns: u64::MAX,
+            ..TfParams::default()
+        });
+        for k in 0..100u64 {
+            let x = k as f64;
+            let _ = buffer.insert(
+                &tf("world", "lidar", start + k * 1_000_000_000, at(x, 0.0)),
+                false,
+            );
+        }
+        let pose = buffer
+            .lookup("world", "lidar", start + 500_000_000)
+            .unwrap();
+        assert!((pose.translation.vector.x - 0.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn samples_older_than_the_history_are_dropped_but_the_last_two() {
+        let start = 1_700_000_000 * 1_000_000_000;
+        let mut buffer = TfBuffer::new(TfParams {
+            history_ns: 10_000_000_000,
+            ..TfParams::default()
+        });
+        for k in 0..=30u64 {
+            let _ = buffer.insert(
+                &tf(
+                    "world",
+                    "lidar",
+                    start + k * 1_000_000_000,
+                    at(k as f64, 0.0),
+                ),
+                false,
+            );
+        }
+        // 20 s .. 30 s are kept, 19 s is not.
+        assert!(
+            buffer
+                .lookup("world", "lidar", start + 20_000_000_000)
+                .is_ok()
+        );
+        let err = buffer
+            .lookup("world", "lidar", start + 19_500_000_000)
+            .unwrap_err();
+        assert!(matches!(err, LookupError::OutOfRange { .. }), "{err}");
+        let mut sparse = TfBuffer::new(TfParams {
+            history_ns: 1,
+            ..TfParams::default()
+        });
+        for k in [0u64, 50, 100] {
+            let _ = sparse.insert(
+                &tf(
+                    "world",
+                    "lidar",
+                    start + k * 1_000_000_000,
+                    at(k as f64, 0.0),
+                ),
+                false,
+            );
+        }
+        let pose = sparse
+            .lookup("world", "lidar", start + 75_000_000_000)
+            .unwrap();
+        assert!((pose.translation.vector.x - 75.0).abs() < 1e-9);
     }
 
     #[test]

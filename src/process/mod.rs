@@ -58,7 +58,10 @@ pub struct ProcessParams {
     pub strict: bool,
     /// TF lookups.
     pub tf: TfParams,
-    /// How long (log time) a cloud waits for TF to cover its stamp, in ns. Default 0.5 s.
+    /// How long (log time) a cloud waits for TF to cover its stamp, in ns. Default 0.5 s. Where
+    /// TF comes slower than that, a cloud waits twice the interval between the last two
+    /// samples on its way to the world frame instead, or, before a second sample, up to
+    /// [`MAX_TF_WAIT_NS`]; and no more than [`MAX_WAITING`] clouds wait at once.
     pub tf_wait_ns: u64,
     /// Output layout.
     pub writer: WriterParams,
@@ -154,6 +157,12 @@ struct Pending {
     frame: String,
     points: Vec<Point>,
 }
+
+/// The longest a cloud waits for slow TF, in ns of log time.
+pub const MAX_TF_WAIT_NS: u64 = 10_000_000_000;
+
+/// The most clouds that wait for TF at once: they hold their points.
+pub const MAX_WAITING: usize = 32;
 
 /// Scans registered and observed ahead of the one being finished: enough to keep both cores
 /// busy while the map takes scans in order, few enough to bound memory.
@@ -497,8 +506,8 @@ pub fn process_observed<'a>(
     };
 
     // One thread reads and decompresses the next chunk while this one writes: decompressing
-    // point clouds is about a third of this thread's work otherwise. Each reader holds a
-    // chunk more in memory (about 7 MB), and the pool keeps both cores busy meanwhile.
+    // point clouds is a large part of this thread's work otherwise. Each reader holds a chunk
+    // more in memory, and the pool keeps both cores busy meanwhile.
     reader.for_each_read_ahead(1, |event| {
         let message = match event {
             LogEvent::Chunk(chunk) if passthrough => {
@@ -694,17 +703,25 @@ impl Run<'_> {
 
     /// Maps the waiting clouds whose pose can be looked up (all of them at the end), in order.
     /// A cloud waits until TF reaches from its frame to the world frame and past its stamp, or
-    /// until the log is `tf_wait_ns` past it.
+    /// until the log is `tf_wait_ns` past it (longer for slow TF: see [`ProcessParams`]).
     fn drain(&mut self, at_end: bool, events: &mut dyn FnMut(Event)) -> Result<()> {
         while let Some(front) = self.pending.front() {
             let stamp = front.stamp.to_nanos();
-            let forced = at_end
-                || self.last_log_time > front.log_time.saturating_add(self.params.tf_wait_ns);
             let world = self.world_frame.clone().or_else(|| {
                 self.tf
                     .has_frame(WORLD_FRAME)
                     .then(|| WORLD_FRAME.to_string())
             });
+            let wait = world.as_deref().map_or(self.params.tf_wait_ns, |w| {
+                let slow = self
+                    .tf
+                    .sample_interval(&front.frame, w)
+                    .map_or(MAX_TF_WAIT_NS, |interval| interval.saturating_mul(2));
+                self.params.tf_wait_ns.max(slow.min(MAX_TF_WAIT_NS))
+            });
+            let forced = at_end
+                || self.pending.len() > MAX_WAITING
+                || self.last_log_time > front.log_time.saturating_add(wait);
             let posable =
                 world.is_some_and(|w| w == front.frame || self.tf.covers(&front.frame, &w, stamp));
             if !(forced || posable) {

@@ -1,7 +1,9 @@
 """Check a ROS 2 MCAP log's CRCs, decode every message with mcap + mcap-ros2-support and print them as
 JSON lines: {"topic", "schema", "log_time", "message"} with the message as nested dicts.
 
-usage: decode_to_json.py LOG.mcap
+usage: decode_to_json.py LOG.mcap [TOPIC ...]
+
+With topics, only the messages on those topics are decoded and printed.
 """
 
 import base64
@@ -29,7 +31,9 @@ def main():
             pass
     with open(sys.argv[1], "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
-        for schema, channel, message, decoded in reader.iter_decoded_messages(log_time_order=True):
+        topics = sys.argv[2:] or None
+        messages = reader.iter_decoded_messages(topics=topics, log_time_order=True)
+        for schema, channel, message, decoded in messages:
             print(
                 json.dumps(
                     {
