@@ -1,38 +1,60 @@
 //! Every input the fuzz targets kept (`tools/fuzz/corpus/`) and every one that once crashed
-//! one (`tools/fuzz/regressions/`), replayed through the same checks on stable Rust.
+//! one (`tools/fuzz/regressions/`), replayed through the same checks on stable Rust. The
+//! checks assert properties, not only the absence of a panic: the parsers accept exactly the
+//! well-formed files, decoded messages encode back to bytes that decode to the same message,
+//! and `process` either writes a complete log or leaves nothing.
 
 #[path = "../tools/fuzz/fuzz_targets/checks.rs"]
 mod checks;
 
 use std::path::Path;
 
-fn replay(target: &str, check: fn(&[u8])) -> usize {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("tools/fuzz");
+/// A fuzz target's name and its check.
+type Target = (&'static str, fn(&[u8]));
+
+const TARGETS: [Target; 5] = [
+    ("bin_reader", checks::bin_reader),
+    ("text_parsers", checks::text_parsers),
+    ("cdr_decode", checks::cdr_decode),
+    ("pointcloud_layout", checks::pointcloud_layout),
+    ("mcap_ingest", checks::mcap_ingest),
+];
+
+fn fuzz_dir() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tools/fuzz")
+}
+
+/// Runs `check` on every file of `dir` (none if it does not exist); returns how many.
+fn replay(dir: &Path, check: fn(&[u8])) -> usize {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return 0;
+    };
     let mut n = 0;
-    for kind in ["corpus", "regressions"] {
-        let Ok(entries) = std::fs::read_dir(root.join(kind).join(target)) else {
-            continue;
-        };
-        for entry in entries {
-            let path = entry.unwrap().path();
-            check(&std::fs::read(&path).unwrap());
-            n += 1;
-        }
+    for entry in entries {
+        let path = entry.unwrap().path();
+        check(&std::fs::read(&path).unwrap());
+        n += 1;
     }
     n
 }
 
 #[test]
-fn the_fuzz_corpora_and_past_crashes_replay_cleanly() {
-    let mut total = 0;
-    for (target, check) in [
-        ("bin_reader", checks::bin_reader as fn(&[u8])),
-        ("text_parsers", checks::text_parsers),
-        ("cdr_decode", checks::cdr_decode),
-        ("pointcloud_layout", checks::pointcloud_layout),
-        ("mcap_ingest", checks::mcap_ingest),
-    ] {
-        total += replay(target, check);
+fn every_targets_corpus_replays_with_its_properties_holding() {
+    for (target, check) in TARGETS {
+        let n = replay(&fuzz_dir().join("corpus").join(target), check);
+        assert!(n > 0, "no corpus for {target} in tools/fuzz/corpus");
     }
-    assert!(total > 0, "no corpus in tools/fuzz");
+}
+
+#[test]
+fn past_crashes_replay_cleanly() {
+    let regressions = fuzz_dir().join("regressions");
+    assert!(
+        regressions.join("README.md").is_file(),
+        "{} is missing",
+        regressions.display()
+    );
+    for (target, check) in TARGETS {
+        replay(&regressions.join(target), check);
+    }
 }

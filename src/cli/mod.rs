@@ -59,10 +59,8 @@ struct LogFlags {
     #[arg(long, value_enum, default_value_t = Compression::Zstd)]
     compression: Compression,
     /// Compression level. Default for zstd: 3 in `convert` (the archive of the raw scans), 1 in
-    /// `process` (its new topics are derived, and level 1 writes them 1.3x faster for 10% more
-    /// bytes: see the README's performance section). zstd levels 2 and 3 are tuned for point
-    /// clouds (smaller and faster than zstd's own; the files are plain zstd). 0 is the codec's
-    /// own default.
+    /// `process` (its new topics are derived: the fastest level). zstd levels 2 and 3 are tuned
+    /// for point clouds (the files are plain zstd). 0 is the codec's own default.
     #[arg(long)]
     compression_level: Option<u32>,
     /// Target uncompressed chunk size in bytes (1 MiB to 64 MiB).
@@ -633,9 +631,8 @@ fn run_demo(args: DemoArgs) -> Result<ExitCode> {
 /// blocks on its heaps: the peak memory of `process` would creep up with the length of a log.
 /// A fixed 1 MiB threshold (which turns the adjustment off) keeps big buffers in mappings of
 /// their own, returned when freed; the per-scan buffers are reused instead of freed. Up to
-/// 8 MiB of free heap is kept rather than returned and faulted in again page by page (which
-/// cost a third of the kernel time). (`convert` holds no state across scans and keeps the
-/// defaults.)
+/// 8 MiB of free heap is kept rather than returned and faulted in again page by page.
+/// (`convert` holds no state across scans and keeps the defaults.)
 fn bound_allocator() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     // SAFETY: mallopt only sets a tuning parameter; no allocation is in flight on another

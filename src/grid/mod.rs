@@ -26,8 +26,7 @@ pub type Cell = (i64, i64);
 /// `n` zeros, written now. `vec![0; n]` asks the allocator for zeroed memory, which comes
 /// from the kernel untouched: a page of it that is read before it is written maps the shared
 /// zero page, and the write after it faults again and flushes the other cores' TLBs, an
-/// interrupt to each (`perf`: 3.5% of `process`'s CPU went to these, in the grids read and
-/// written cell by cell).
+/// interrupt to each (the grids read and written cell by cell).
 pub(crate) fn zeroed<T: Copy + Default>(n: usize) -> Vec<T> {
     let mut v = Vec::with_capacity(n);
     // Opaque to the optimiser, which would otherwise make the allocation and the zeroing

@@ -1,8 +1,7 @@
 //! A ROS 2 MCAP writer: profile `ros2`, `ros2msg` schemas byte-identical to rosbag2's, `cdr`
 //! messages, chunked, indexed and summarised, written atomically.
 //!
-//! Chunks are compressed on worker threads while the next chunk fills, and written in order:
-//! on two cores a LiDAR log converts at about the speed of `zstd -T2` over the same bytes. The
+//! Chunks are compressed on worker threads while the next chunk fills, and written in order. The
 //! records are the `mcap` crate's own ([`mcap::records`]), laid out as its writer lays them
 //! out: magic, header, chunks each followed by their message indexes, data end, then a summary
 //! of schemas, channels, statistics and chunk indexes with summary offsets, footer, magic.
@@ -177,9 +176,8 @@ thread_local! {
 /// A zstd compressor at `level`, tuned for point clouds at levels 2 and 3: floats repeat in
 /// matches of 4 or 5 bytes (sign and exponent bytes, equal neighbours), and zstd's fast
 /// strategy looking for matches of 5 bytes or more finds them as well as the default for these
-/// levels, in less time. On KITTI 00 frames 0–5 (`zstd -T1` over the `.bin` files) level 3
-/// makes 0.733 of the raw size in 0.11 s, tuned 0.730 in 0.08 s. Level 1 stays zstd's, the
-/// fastest (0.89; `process`'s default, for topics it can make again). The output is plain zstd.
+/// levels, in less time (docs/mcap.md). Level 1 stays zstd's, the fastest (`process`'s
+/// default, for topics it can make again). The output is plain zstd.
 pub(crate) fn zstd_compressor(level: i32) -> std::io::Result<zstd::bulk::Compressor<'static>> {
     use zstd::zstd_safe::{CParameter, Strategy};
     let mut compressor = zstd::bulk::Compressor::new(level)?;

@@ -73,7 +73,8 @@ pub fn s(path: &Path) -> &str {
     path.to_str().unwrap()
 }
 
-/// The shared real KITTI excerpt (sequence 00, frames 0–5), if this machine has it.
+/// The shared real KITTI excerpt (sequence 00, frames 0–5), if this machine has it (see
+/// [`skip`]).
 pub fn kitti_sample() -> Option<PathBuf> {
     let dir = std::env::var_os("SCANMAP_KITTI_SAMPLE")
         .map(PathBuf::from)
@@ -83,12 +84,21 @@ pub fn kitti_sample() -> Option<PathBuf> {
     if dir.join("sequences/00/velodyne").is_dir() {
         Some(dir)
     } else {
-        eprintln!(
-            "skipped: no KITTI excerpt at {} (set SCANMAP_KITTI_SAMPLE)",
+        skip(format!(
+            "no KITTI excerpt at {} (set SCANMAP_KITTI_SAMPLE)",
             dir.display()
-        );
-        None
+        ))
     }
+}
+
+/// A test that cannot run here: skipped with a message on a developer's machine, a failure
+/// under CI (`CI` set), where everything a test needs is installed.
+pub fn skip<T>(message: String) -> Option<T> {
+    if std::env::var_os("CI").is_some() {
+        panic!("{message} (CI is set, so this fails instead of skipping)");
+    }
+    eprintln!("skipped: {message}");
+    None
 }
 
 /// The shared ROS 2 reference folder, if this machine has it.
@@ -97,14 +107,13 @@ pub fn shared_ros2() -> Option<PathBuf> {
     if dir.is_dir() {
         Some(dir)
     } else {
-        eprintln!("skipped: no {}", dir.display());
-        None
+        skip(format!("no {}", dir.display()))
     }
 }
 
 /// The Python with the third-party readers (`mcap`, `mcap-ros2-support`, `rerun-sdk`):
 /// `$SCANMAP_PYTHON`, else the repo's `.venv`. Missing, the test is skipped, except under CI
-/// (`CI` set), where it fails: CI installs them with `tools/test`.
+/// (see [`skip`]): CI installs them with `tools/test`.
 pub fn python() -> Option<PathBuf> {
     let candidate = std::env::var_os("SCANMAP_PYTHON")
         .map(PathBuf::from)
@@ -117,15 +126,10 @@ pub fn python() -> Option<PathBuf> {
     if usable {
         return Some(candidate);
     }
-    let message = format!(
+    skip(format!(
         "no Python with mcap, mcap-ros2-support and numpy at {} (run tools/test, or set SCANMAP_PYTHON)",
         candidate.display()
-    );
-    if std::env::var_os("CI").is_some() {
-        panic!("{message}");
-    }
-    eprintln!("skipped: {message}");
-    None
+    ))
 }
 
 /// The `rerun` CLI beside [`python`].

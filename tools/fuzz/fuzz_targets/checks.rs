@@ -16,24 +16,96 @@ pub fn bin_reader(data: &[u8]) {
     }
 }
 
-/// Text as poses.txt, times.txt and calib.txt.
+/// The numbers of each entry line of `text` (every line up to the last non-blank one), if
+/// every such line holds exactly `n` tokens and each is a finite number: what a parser of a
+/// KITTI text file with `n` numbers a line must accept, worked out apart from the parsers.
+fn entries(text: &str, n: usize) -> Option<Vec<Vec<f64>>> {
+    let lines: Vec<&str> = text.lines().collect();
+    let last = lines
+        .iter()
+        .rposition(|l| !l.trim().is_empty())
+        .map_or(0, |i| i + 1);
+    lines[..last]
+        .iter()
+        .map(|line| {
+            let numbers: Vec<f64> = line
+                .split_whitespace()
+                .map(|t| t.parse::<f64>().ok().filter(|v| v.is_finite()))
+                .collect::<Option<_>>()?;
+            (numbers.len() == n).then_some(numbers)
+        })
+        .collect()
+}
+
+/// Text as poses.txt, times.txt and calib.txt: each parser accepts exactly the files whose
+/// lines hold the right count of finite numbers (and, for poses, a rotation), and gives back
+/// what they hold.
 pub fn text_parsers(data: &[u8]) {
     let Ok(text) = std::str::from_utf8(data) else {
         return;
     };
     let path = Path::new("fuzz.txt");
-    let _ = scanmap::kitti::parse::parse_poses(text, path);
-    let _ = scanmap::kitti::parse::parse_times(text, path);
-    let _ = scanmap::kitti::parse::parse_calib(text, path);
+    match (
+        scanmap::kitti::parse::parse_poses(text, path),
+        entries(text, 12),
+    ) {
+        (Ok(poses), Some(lines)) => {
+            assert_eq!(poses.len(), lines.len());
+            for (pose, line) in poses.iter().zip(&lines) {
+                let t = pose.translation.vector;
+                assert_eq!([t.x, t.y, t.z], [line[3], line[7], line[11]]);
+            }
+        }
+        (Ok(poses), None) => panic!("{} poses parsed from malformed lines", poses.len()),
+        // A well-formed line may still hold no rotation.
+        (Err(_), _) => {}
+    }
+    let times = scanmap::kitti::parse::parse_times(text, path);
+    let want = entries(text, 1)
+        .map(|lines| lines.into_iter().map(|l| l[0]).collect::<Vec<f64>>())
+        .filter(|times| times.iter().all(|&t| t >= 0.0));
+    match (times, want) {
+        (Ok(times), Some(want)) => assert_eq!(times, want),
+        (Err(_), None) => {}
+        (times, want) => panic!("times {times:?}, but the lines hold {want:?}"),
+    }
+    let tr = text
+        .lines()
+        .find_map(|l| l.trim_start().strip_prefix("Tr:"));
+    match (scanmap::kitti::parse::parse_calib(text, path), tr) {
+        (Ok(None), None) => {}
+        (Ok(Some(_)), Some(fields)) => assert!(entries(fields, 12).is_some_and(|l| l.len() == 1)),
+        (Err(_), Some(_)) => {}
+        (calib, tr) => panic!("calib {calib:?} from a Tr: line {tr:?}"),
+    }
 }
 
-/// The CDR decoders of the five message types.
+/// Decodes `data` as `$type`; if it decodes, encoding the message and decoding that again
+/// gives the same bytes: no field is lost or invented on the way. (A macro: the types borrow
+/// from the bytes they decode.)
+macro_rules! cdr_round_trip {
+    ($data:expr, $type:ty) => {
+        let name = stringify!($type);
+        if let Ok(message) = ros2::cdr::decode::<$type>($data, name) {
+            let encoded = ros2::cdr::encode(&message).expect("a decoded message encodes");
+            let again: $type =
+                ros2::cdr::decode(&encoded, name).expect("an encoded message decodes");
+            assert_eq!(
+                ros2::cdr::encode(&again).unwrap(),
+                encoded,
+                "{name}: {message:?}"
+            );
+        }
+    };
+}
+
+/// The CDR decoders of the five message types, each round-tripped.
 pub fn cdr_decode(data: &[u8]) {
-    let _ = ros2::cdr::decode::<PointCloud2>(data, "PointCloud2");
-    let _ = ros2::cdr::decode::<TFMessage>(data, "TFMessage");
-    let _ = ros2::cdr::decode::<PoseStamped>(data, "PoseStamped");
-    let _ = ros2::cdr::decode::<OccupancyGrid>(data, "OccupancyGrid");
-    let _ = ros2::cdr::decode::<ros2::Path>(data, "Path");
+    cdr_round_trip!(data, PointCloud2);
+    cdr_round_trip!(data, TFMessage);
+    cdr_round_trip!(data, PoseStamped);
+    cdr_round_trip!(data, OccupancyGrid);
+    cdr_round_trip!(data, ros2::Path);
 }
 
 /// A PointCloud2's field layout, then its points.
@@ -44,10 +116,12 @@ pub fn pointcloud_layout(data: &[u8]) {
     if let Ok(layout) = Layout::of(&cloud) {
         let points = layout.points(cloud.data);
         assert!(points.len() as u64 <= cloud.width as u64 * cloud.height as u64);
+        assert!(points.iter().all(|p| p[..3].iter().all(|c| c.is_finite())));
     }
 }
 
-/// Bytes as an MCAP log to `process`: it fails cleanly or writes a log.
+/// Bytes as an MCAP log to `process`: it fails and leaves no output, or writes a complete log
+/// that the `mcap` crate reads back, holding every message it says it copied and added.
 pub fn mcap_ingest(data: &[u8]) {
     let dir = tempfile::tempdir().unwrap();
     let input = dir.path().join("in.mcap");
@@ -60,5 +134,16 @@ pub fn mcap_ingest(data: &[u8]) {
         ..Default::default()
     };
     let output = dir.path().join("out.mcap");
-    let _ = scanmap::process::process(&input, &output, &params, &mut |_| {});
+    match scanmap::process::process(&input, &output, &params, &mut |_| {}) {
+        Ok(summary) => {
+            let bytes = std::fs::read(&output).expect("the output exists");
+            let mut messages = 0u64;
+            for message in mcap::MessageStream::new(&bytes).expect("the output is MCAP") {
+                message.expect("every message of the output reads");
+                messages += 1;
+            }
+            assert_eq!(messages, summary.copied + summary.added);
+        }
+        Err(_) => assert!(!output.exists(), "a failed run left {}", output.display()),
+    }
 }
