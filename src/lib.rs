@@ -21,6 +21,7 @@
 pub mod convert;
 pub mod error;
 pub mod grid;
+pub mod input;
 pub mod kitti;
 pub mod math;
 pub mod mcap_io;
@@ -29,6 +30,7 @@ pub mod output;
 pub mod png;
 pub mod pointcloud;
 pub mod process;
+pub mod register;
 pub mod ros2;
 pub mod synth;
 pub mod tf;

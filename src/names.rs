@@ -33,5 +33,50 @@ pub const MAP_POINTS_TOPIC: &str = "/scanmap/map_points";
 
 /// The grid of the last `n` scans combined, `nav_msgs/OccupancyGrid`.
 pub fn grid_window_topic(n: usize) -> String {
-    format!("/scanmap/grid/window_{n}")
+    GridKind::Window(n).topic()
+}
+
+/// The grids `process` writes, each on a topic of its own.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum GridKind {
+    /// Each scan's own grid, [`GRID_SCAN_TOPIC`].
+    Scan,
+    /// The last `n` scans combined, [`grid_window_topic`].
+    Window(usize),
+    /// The cumulative map, [`GRID_MAP_TOPIC`].
+    Map,
+}
+
+impl GridKind {
+    /// The last part of its topic: `scan`, `window_5`, `map`.
+    ///
+    /// ```
+    /// use scanmap::names::GridKind;
+    /// assert_eq!(GridKind::Window(5).name(), "window_5");
+    /// assert_eq!(GridKind::of_topic("/scanmap/grid/window_5"), Some(GridKind::Window(5)));
+    /// assert_eq!(GridKind::of_topic("/scanmap/grid/window_x"), None);
+    /// ```
+    pub fn name(&self) -> String {
+        match self {
+            GridKind::Scan => "scan".into(),
+            GridKind::Window(n) => format!("window_{n}"),
+            GridKind::Map => "map".into(),
+        }
+    }
+
+    /// Its topic.
+    pub fn topic(&self) -> String {
+        format!("{GRID_PREFIX}{}", self.name())
+    }
+
+    /// The grid a `process` topic holds, if it is one.
+    pub fn of_topic(topic: &str) -> Option<GridKind> {
+        match topic.strip_prefix(GRID_PREFIX)? {
+            "scan" => Some(GridKind::Scan),
+            "map" => Some(GridKind::Map),
+            name => Some(GridKind::Window(
+                name.strip_prefix("window_")?.parse().ok()?,
+            )),
+        }
+    }
 }

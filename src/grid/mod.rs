@@ -5,6 +5,7 @@
 pub mod height_count;
 pub mod logodds;
 pub mod map;
+pub mod mapper;
 pub mod raycast;
 mod returns;
 mod walk;

@@ -243,6 +243,11 @@ impl LogReader {
         }
     }
 
+    /// The log's path, as it was opened.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
     /// What the scan of a log without a usable summary found, if it was scanned.
     pub fn recovered(&self) -> Option<&super::ScanReport> {
         self.recovered.as_ref()

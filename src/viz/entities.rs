@@ -1,5 +1,7 @@
 //! Every entity path, timeline and colour scanmap logs to Rerun, in one place.
 
+use crate::names::GridKind;
+
 /// The scan index timeline: 0 for the first cloud.
 pub const SCAN_TIMELINE: &str = "scan";
 /// The log-time timeline, ns since the epoch (the stamps of the clouds).
@@ -25,10 +27,9 @@ pub const MAP_IMAGE: &str = "map";
 /// Frames and fixed transforms, as text.
 pub const CALIBRATION: &str = "calibration";
 
-/// The grid entity for a `process` grid topic: `/scanmap/grid/window_5` → `world/grid/window_5`.
-pub fn grid_entity(topic: &str) -> String {
-    let name = topic.rsplit('/').next().unwrap_or(topic);
-    format!("{GRIDS}/{name}")
+/// The entity of a `process` grid: the window of 5 → `world/grid/window_5`.
+pub fn grid_entity(kind: GridKind) -> String {
+    format!("{GRIDS}/{}", kind.name())
 }
 
 /// The entity of the `k`-th stretch of the path.
@@ -53,9 +54,15 @@ pub const TRAJECTORY_RADIUS: f32 = 0.08;
 pub const AXIS_LENGTH: f32 = 1.5;
 /// Heights below and above the sensor that the height colours span, m.
 pub const HEIGHT_SPAN: (f32, f32) = (-2.2, 1.5);
-/// How far below the sensor's ground estimate each kind of grid is drawn, m, so that they do not
-/// fight: the map lowest, the scan's grid on top. Draw orders follow the same order.
-pub const GRID_DROP: [(&str, f32); 3] = [("map", 0.06), ("window", 0.04), ("scan", 0.02)];
+/// How far below the sensor's ground estimate a kind of grid is drawn, m, so that they do not
+/// fight, and its draw order: the map lowest, the scan's grid on top.
+pub fn grid_drop(kind: GridKind) -> (f32, f32) {
+    match kind {
+        GridKind::Map => (0.06, 0.0),
+        GridKind::Window(_) => (0.04, 1.0),
+        GridKind::Scan => (0.02, 2.0),
+    }
+}
 /// Opacity of the scan's grid, drawn over the map.
 pub const GRID_OPACITY: f32 = 0.7;
 /// Opacity of the window grids, between the map and the scan's grid.

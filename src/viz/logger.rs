@@ -14,6 +14,7 @@ use super::entities::*;
 use crate::error::{Error, Result};
 use crate::grid::GridWindow;
 use crate::math::Isometry;
+use crate::names::GridKind;
 use crate::output::AtomicFile;
 use crate::pointcloud::Point;
 
@@ -280,25 +281,19 @@ impl SceneLogger {
         self.log(&entity, &path_line(stretch))
     }
 
-    /// Logs the grid of `process` topic `topic` (`/scanmap/grid/scan`, `…/window_N`,
-    /// `…/map`) at scan `index`, placed in the world under the ground; the map also as an
-    /// image for the 2D view.
+    /// Logs a grid of `process` at scan `index`, placed in the world under the ground; the map
+    /// also as an image for the 2D view.
     pub fn grid(
         &mut self,
         index: usize,
         stamp_ns: u64,
-        topic: &str,
+        kind: GridKind,
         window: &GridWindow,
         cells: &[i8],
     ) -> Result<()> {
         self.at(index, stamp_ns);
-        let entity = grid_entity(topic);
-        let name = entity.rsplit('/').next().unwrap_or_default();
-        let (order, drop) = GRID_DROP
-            .iter()
-            .enumerate()
-            .find(|(_, (kind, _))| name.starts_with(kind))
-            .map_or((0, 0.0), |(k, (_, drop))| (k, *drop));
+        let entity = grid_entity(kind);
+        let (drop, order) = grid_drop(kind);
         let z = self.ground.unwrap_or(0.0) - drop;
         let data: Vec<u8> = cells.iter().map(|&c| c as u8).collect();
         let format = rerun::components::ImageFormat::from_color_model(
@@ -313,14 +308,14 @@ impl SceneLogger {
                 z,
             ])
             .with_colormap(rerun::components::Colormap::RvizMap)
-            .with_draw_order(order as f32);
-        if name == "scan" {
-            grid = grid.with_opacity(GRID_OPACITY);
-        } else if name != "map" {
-            grid = grid.with_opacity(WINDOW_OPACITY);
+            .with_draw_order(order);
+        match kind {
+            GridKind::Scan => grid = grid.with_opacity(GRID_OPACITY),
+            GridKind::Window(_) => grid = grid.with_opacity(WINDOW_OPACITY),
+            GridKind::Map => {}
         }
         self.log(&entity, &grid)?;
-        if name == "map" {
+        if kind == GridKind::Map {
             let image = crate::png::grid_image(window, cells);
             self.log(
                 MAP_IMAGE,

@@ -12,6 +12,7 @@ pub use view::{ViewParams, ViewSummary, view};
 use crate::error::Result;
 use crate::grid::GridWindow;
 use crate::math::Isometry;
+use crate::names::GridKind;
 use crate::pointcloud::Point;
 
 impl crate::process::Observer for SceneLogger {
@@ -33,11 +34,11 @@ impl crate::process::Observer for SceneLogger {
         &mut self,
         index: usize,
         stamp_ns: u64,
-        topic: &str,
+        kind: GridKind,
         window: &GridWindow,
         cells: &[i8],
     ) -> Result<()> {
-        SceneLogger::grid(self, index, stamp_ns, topic, window, cells)
+        SceneLogger::grid(self, index, stamp_ns, kind, window, cells)
     }
 
     fn map_points(&mut self, index: usize, stamp_ns: u64, points: &[Point]) -> Result<()> {

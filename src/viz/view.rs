@@ -12,10 +12,11 @@ use std::time::Instant;
 use super::logger::{LoggerParams, SceneLogger, Sink};
 use crate::error::{Error, Result};
 use crate::grid::GridWindow;
+use crate::input;
 use crate::mcap_io::{InputMessage, LogEvent, LogReader};
-use crate::names::{self, WORLD_FRAME};
-use crate::process;
-use crate::ros2::{self, OccupancyGrid, PointCloud2, RosMessage, TFMessage};
+use crate::names::{self, GridKind};
+use crate::register::register;
+use crate::ros2::{self, OccupancyGrid, PointCloud2, RosMessage};
 use crate::tf::{TfBuffer, TfParams};
 
 /// Threads reading and decompressing chunks ahead: logging leaves a core idle, and two keep
@@ -74,7 +75,7 @@ pub fn view(
     let started = Instant::now();
     let reader = LogReader::open_or_recover(input, false)?;
     let cloud_topic =
-        process::choose_cloud_topic(reader.summary(), params.cloud_topic.as_deref(), input)?;
+        input::choose_cloud_topic(reader.summary(), params.cloud_topic.as_deref(), input)?;
     let processed = reader
         .summary()
         .channels
@@ -111,20 +112,9 @@ pub fn view(
             LogEvent::Chunk(_) => return Ok(()),
         };
         let topic = message.channel.topic.as_str();
-        if topic == names::TF_TOPIC || topic == names::TF_STATIC_TOPIC {
-            match ros2::cdr::decode::<TFMessage>(message.data, TFMessage::TYPE_NAME) {
-                Ok(m) => {
-                    for why in tf.insert(&m, topic == names::TF_STATIC_TOPIC) {
-                        note(
-                            format!("{topic} at log time {}: {why}", message.log_time),
-                            &mut warnings,
-                        );
-                    }
-                }
-                Err(e) => note(
-                    format!("{topic} at log time {}: skipped: {e}", message.log_time),
-                    &mut warnings,
-                ),
+        if let Some(faults) = input::take_tf(&mut tf, &message) {
+            for fault in faults {
+                note(fault, &mut warnings);
             }
         } else if topic == cloud_topic {
             match ros2::cdr::decode::<PointCloud2>(message.data, PointCloud2::TYPE_NAME) {
@@ -158,13 +148,9 @@ pub fn view(
         .min_by_key(|c| c.index)
         .map(|c| c.frame.clone())
         .unwrap_or_default();
-    let world = params.world_frame.clone().unwrap_or_else(|| {
-        if tf.has_frame(WORLD_FRAME) || tf.root_of(&first_frame) == first_frame {
-            WORLD_FRAME.to_string()
-        } else {
-            tf.root_of(&first_frame)
-        }
-    });
+    let world = input::world_frame(params.world_frame.as_deref(), &tf, &first_frame)
+        .name()
+        .to_string();
 
     // Pass 2: each scan posed, with what `process` made of it.
     let mut logger = SceneLogger::new(sink, params.logger.clone())?;
@@ -208,17 +194,17 @@ pub fn view(
                 return Ok(());
             };
             if !processed {
-                process::register(&mut points, &pose);
+                register(&mut points, &pose);
             }
             logger.scan(cloud.index, cloud.stamp_ns, &pose, &points)?;
-        } else if topic.starts_with(names::GRID_PREFIX) {
+        } else if let Some(kind) = GridKind::of_topic(topic) {
             match ros2::cdr::decode::<OccupancyGrid>(message.data, OccupancyGrid::TYPE_NAME)
                 .ok()
                 .and_then(|g| Some((GridWindow::of_message(&g)?, g)))
             {
                 Some((window, grid)) => {
                     grids += 1;
-                    logger.grid(at.0, at.1, topic, &window, &grid.data)?;
+                    logger.grid(at.0, at.1, kind, &window, &grid.data)?;
                 }
                 None => note(
                     format!(
@@ -255,7 +241,7 @@ fn cloud_points(
     message: &InputMessage<'_>,
     warn: &mut dyn FnMut(String),
 ) -> Option<Vec<crate::pointcloud::Point>> {
-    match process::decode_cloud(message, Vec::new()) {
+    match input::decode_cloud(message, Vec::new()) {
         Ok((_, points)) => Some(points),
         Err(fault) => {
             warn(format!(

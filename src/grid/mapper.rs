@@ -3,12 +3,12 @@
 
 use std::collections::VecDeque;
 
-use crate::grid::GridWindow;
-use crate::grid::height_count::{self, ColumnCounts, HeightCountParams};
-use crate::grid::logodds::{LogOdds, LogOddsParams};
-use crate::grid::map::TiledMap;
-use crate::grid::raycast::{self, RaycastParams, ScanEvidence};
-use crate::grid::window::EvidenceWindows;
+use super::GridWindow;
+use super::height_count::{self, ColumnCounts, HeightCountParams};
+use super::logodds::{LogOdds, LogOddsParams};
+use super::map::TiledMap;
+use super::raycast::{self, RaycastParams, ScanEvidence};
+use super::window::EvidenceWindows;
 use crate::math::Point3;
 use crate::pointcloud::Point;
 

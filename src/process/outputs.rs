@@ -1,0 +1,206 @@
+//! What `process` adds to the log: the channels of its topics, and every write to them, with
+//! the pictures and the observer beside them.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use super::Observer;
+use super::pictures::PictureDir;
+use crate::error::Result;
+use crate::grid::GridWindow;
+use crate::grid::mapper::ScanGrids;
+use crate::mcap_io::LogWriter;
+use crate::names::{self, GridKind};
+use crate::png::TopView;
+use crate::pointcloud::{self, Point};
+use crate::ros2::{self, Header, OccupancyGrid, Path as PathMsg, PointCloud2, PoseStamped, Time};
+
+/// When a scan was: its index among the clouds, log time and stamp.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct ScanTime {
+    pub index: usize,
+    pub log_time: u64,
+    pub stamp: Time,
+}
+
+/// Output channel ids of the added topics.
+struct Channels {
+    points_world: u16,
+    grids: BTreeMap<GridKind, u16>,
+    trajectory: u16,
+    map_points: u16,
+}
+
+/// The added topics of the log being written, and who else sees what goes on them.
+pub(super) struct Outputs<'p> {
+    pub log: LogWriter,
+    channels: Channels,
+    pictures: Option<PictureDir>,
+    top_view: Option<TopView>,
+    pub observer: Option<&'p mut dyn Observer>,
+    /// Messages added so far.
+    pub added: u64,
+}
+
+impl<'p> Outputs<'p> {
+    /// Adds the channels of `process`'s topics to `log` (windows of the sizes `windows`, the
+    /// positive ones, each once, by size).
+    pub fn new(
+        mut log: LogWriter,
+        windows: &[usize],
+        pictures: Option<PictureDir>,
+        resolution: f64,
+        observer: Option<&'p mut dyn Observer>,
+    ) -> Result<Self> {
+        let mut sizes: Vec<usize> = windows.iter().copied().filter(|&n| n > 0).collect();
+        sizes.sort_unstable();
+        sizes.dedup();
+        let points_world = log.add_channel::<PointCloud2>(names::POINTS_WORLD_TOPIC)?;
+        let mut grids = BTreeMap::new();
+        let kinds = std::iter::once(GridKind::Scan)
+            .chain(sizes.into_iter().map(GridKind::Window))
+            .chain([GridKind::Map]);
+        for kind in kinds {
+            grids.insert(kind, log.add_channel::<OccupancyGrid>(&kind.topic())?);
+        }
+        let channels = Channels {
+            points_world,
+            grids,
+            trajectory: log.add_channel::<PathMsg>(names::TRAJECTORY_TOPIC)?,
+            map_points: log.add_channel::<PointCloud2>(names::MAP_POINTS_TOPIC)?,
+        };
+        let top_view = pictures.as_ref().map(|_| TopView::new(resolution));
+        Ok(Outputs {
+            log,
+            channels,
+            pictures,
+            top_view,
+            observer,
+            added: 0,
+        })
+    }
+
+    /// Writes a grid message (and its picture) at the time of scan `at`.
+    fn grid(
+        &mut self,
+        kind: GridKind,
+        at: &ScanTime,
+        world: &str,
+        window: &GridWindow,
+        cells: Vec<i8>,
+    ) -> Result<()> {
+        if let Some(pictures) = &mut self.pictures {
+            pictures.grid(&picture_name(kind, at.index), window, &cells)?;
+        }
+        if let Some(observer) = self.observer.as_deref_mut() {
+            observer.grid(at.index, at.stamp.to_nanos(), kind, window, &cells)?;
+        }
+        let grid: OccupancyGrid = window.to_message(cells, world, at.stamp);
+        let data = ros2::cdr::encode_with_capacity(&grid, grid.data.len() + 256)?;
+        self.log
+            .write(self.channels.grids[&kind], at.log_time, &data)?;
+        self.added += 1;
+        Ok(())
+    }
+
+    /// Writes a scan's registered cloud (its encoding, and CRC if the log is uncompressed) and
+    /// its grids.
+    pub fn scan(
+        &mut self,
+        at: &ScanTime,
+        world: &str,
+        registered: Vec<u8>,
+        crc: Option<crc32fast::Hasher>,
+        grids: ScanGrids,
+    ) -> Result<()> {
+        self.log
+            .write_owned(self.channels.points_world, at.log_time, registered, crc)?;
+        self.added += 1;
+        let (window, cells) = grids.scan;
+        self.grid(GridKind::Scan, at, world, &window, cells)?;
+        for (n, cells) in grids.windows {
+            self.grid(GridKind::Window(n), at, world, &window, cells)?;
+        }
+        Ok(())
+    }
+
+    /// Publishes voxel map points on `/scanmap/map_points` (and adds them to the top view).
+    pub fn map_points(&mut self, at: &ScanTime, world: &str, points: &[Point]) -> Result<()> {
+        if let Some(view) = &mut self.top_view {
+            view.add(points);
+        }
+        if let Some(observer) = self.observer.as_deref_mut() {
+            observer.map_points(at.index, at.stamp.to_nanos(), points)?;
+        }
+        let cloud = pointcloud::xyzi_cloud(points, world, at.stamp);
+        let data = ros2::cdr::encode_with_capacity(&cloud, points.len() * 16 + 256)?;
+        self.log
+            .write(self.channels.map_points, at.log_time, &data)?;
+        self.added += 1;
+        Ok(())
+    }
+
+    /// Publishes the map (if there is one) and the trajectory so far at the time of scan `at`.
+    pub fn map(
+        &mut self,
+        at: &ScanTime,
+        world: &str,
+        map: Option<(GridWindow, Vec<i8>)>,
+        trajectory: &[PoseStamped],
+    ) -> Result<()> {
+        if let Some((window, cells)) = map {
+            self.grid(GridKind::Map, at, world, &window, cells)?;
+        }
+        let path = PathMsg {
+            header: Header {
+                stamp: at.stamp,
+                frame_id: world.into(),
+            },
+            poses: trajectory.to_vec(),
+        };
+        self.log
+            .write_message(self.channels.trajectory, at.log_time, &path)?;
+        self.added += 1;
+        Ok(())
+    }
+
+    /// The final map's pictures (and the top view of the map cloud), if pictures are written.
+    pub fn final_pictures(&mut self, map: Option<(GridWindow, Vec<i8>)>) -> Result<()> {
+        if let (Some(pictures), Some((window, cells))) = (&mut self.pictures, map) {
+            pictures.final_map(&window, &cells)?;
+            if let Some(view) = &self.top_view {
+                pictures.top_down(&window, view)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Finishes the log and puts the pictures in place: the log's size, the picture files
+    /// written and where they are.
+    pub fn finish(self) -> Result<(u64, usize, Option<PathBuf>)> {
+        let bytes = self.log.finish()?;
+        let pictures = self.pictures.as_ref().map_or(0, |p| p.written());
+        let dir = self.pictures.map(|p| p.commit()).transpose()?;
+        Ok((bytes, pictures, dir))
+    }
+}
+
+/// A picture file name for a grid and scan: the window of 5 at scan 12 →
+/// `grid_window_5_000012`.
+fn picture_name(kind: GridKind, scan: usize) -> String {
+    format!("grid_{}_{scan:06}", kind.name())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn picture_names_follow_topics() {
+        assert_eq!(
+            picture_name(GridKind::Window(5), 12),
+            "grid_window_5_000012"
+        );
+        assert_eq!(picture_name(GridKind::Scan, 0), "grid_scan_000000");
+    }
+}
