@@ -5,7 +5,7 @@
 
 use rustc_hash::FxHashMap;
 
-use super::raycast::{HIT, MISS, ScanEvidence};
+use super::evidence::{HIT, MISS, ScanEvidence};
 use super::{Cell, GridWindow, UNKNOWN};
 use crate::grid::logodds::LogOdds;
 

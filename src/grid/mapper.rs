@@ -4,10 +4,11 @@
 use std::collections::VecDeque;
 
 use super::GridWindow;
+use super::evidence::ScanEvidence;
 use super::height_count::{self, ColumnCounts, HeightCountParams};
 use super::logodds::{LogOdds, LogOddsParams};
 use super::map::TiledMap;
-use super::raycast::{self, RaycastParams, ScanEvidence};
+use super::raycast::{self, RaycastParams};
 use super::window::EvidenceWindows;
 use crate::math::Point3;
 use crate::pointcloud::Point;

@@ -2,6 +2,7 @@
 //! (the course report's height count, and ray casting with log-odds), sliding windows of
 //! scans, and the cumulative map in sparse tiles.
 
+pub mod evidence;
 pub mod height_count;
 pub mod logodds;
 pub mod map;

@@ -13,17 +13,12 @@
 
 use rayon::prelude::*;
 
+use super::evidence::{End, HIT, MISS, ScanEvidence};
 use super::returns::{Coarse, EndRule};
 use super::walk::{Segment, Walk, clear_all};
-use super::{Cell, GridWindow, UNKNOWN, cell_of};
-use crate::grid::logodds::LogOdds;
+use super::{Cell, GridWindow, cell_of};
 use crate::math::Point3;
 use crate::pointcloud::Point;
-
-/// Mark of a cell a ray passed through in the obstacle band, or a ground return.
-pub const MISS: u8 = 1;
-/// Mark of a cell holding an obstacle return.
-pub const HIT: u8 = 2;
 
 /// Ray casting parameters.
 #[derive(Debug, Clone)]
@@ -58,31 +53,6 @@ impl Default for RaycastParams {
             ground_radius: 2,
             height_step: 0.25,
         }
-    }
-}
-
-/// What one scan saw, on its window: [`MISS`], [`HIT`] or 0 (nothing) per cell.
-#[derive(Debug, Clone)]
-pub struct ScanEvidence {
-    /// The cells covered.
-    pub window: GridWindow,
-    /// One mark per cell, row-major.
-    pub marks: Vec<u8>,
-}
-
-impl ScanEvidence {
-    /// The scan alone as grid values: a hit's probability, a miss's, or unknown.
-    pub fn to_cells(&self, logodds: &LogOdds) -> Vec<i8> {
-        let hit = LogOdds::to_cell(logodds.accumulate(0.0, 1, 0));
-        let miss = LogOdds::to_cell(logodds.accumulate(0.0, 0, 1));
-        self.marks
-            .iter()
-            .map(|&m| match m {
-                HIT => hit,
-                MISS => miss,
-                _ => UNKNOWN,
-            })
-            .collect()
     }
 }
 
@@ -379,15 +349,6 @@ fn clear_along(
     if let Some(walk) = Walk::start(ray, t0, t1, window) {
         walk.finish(band, ground, marks);
     }
-}
-
-/// What a deduplicated ray does at its end.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
-pub(super) enum End {
-    /// Past the range limit, or an overhang: only clears on the way.
-    Nothing = 0,
-    Ground = 1,
-    Obstacle = 2,
 }
 
 /// The end cells of one scan's rays: per cell of the window, one word of the kinds of end its

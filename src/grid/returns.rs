@@ -4,7 +4,7 @@
 //! AVX2 four go through at once, in the lanes of vector registers; elsewhere, one at a time.
 //! Both make the same arithmetic on each return, so they give the same results.
 
-use super::raycast::End;
+use super::evidence::End;
 use super::{GridWindow, cell_of};
 use crate::pointcloud::Point;
 

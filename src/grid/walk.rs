@@ -5,7 +5,7 @@
 //! make the same arithmetic on each walk, so they mark the same cells.
 
 use super::GridWindow;
-use super::raycast::MISS;
+use super::evidence::MISS;
 
 /// Rays from the sensor `(su, sv)` at height `z0` to the end cell centre `(eu, ev)` at heights
 /// `z0 + dz_lo ..= z0 + dz_hi`, in window cell units.

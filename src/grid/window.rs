@@ -3,7 +3,7 @@
 
 use std::collections::VecDeque;
 
-use super::raycast::{HIT, MISS, ScanEvidence};
+use super::evidence::{HIT, MISS, ScanEvidence};
 use super::{GridWindow, UNKNOWN};
 use crate::grid::logodds::LogOdds;
 

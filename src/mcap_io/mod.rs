@@ -1,6 +1,7 @@
 //! MCAP at the edges: a ROS 2 log writer that registers each schema and channel once, and the
 //! summary reader behind `scanmap info`.
 
+mod chunk;
 mod info;
 mod reader;
 mod recover;

@@ -14,6 +14,7 @@ use mcap::records::ChunkIndex;
 use mcap::sans_io::indexed_reader::{IndexedReadEvent, IndexedReader, IndexedReaderOptions};
 use mcap::sans_io::summary_reader::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
 
+use super::chunk::{self, MAX_RECORD_BYTES, Unpacker};
 use crate::error::{Error, Result};
 
 /// One message of the input log.
@@ -77,7 +78,7 @@ impl Default for Fetched {
 /// Where [`LogReader::for_each`] gets its chunks: read here when asked for, into buffers
 /// kept from chunk to chunk, or from a thread reading ahead.
 enum Chunks {
-    Here(Box<(Fetched, super::recover::Unpacker)>),
+    Here(Box<(Fetched, Unpacker)>),
     Ahead(ReadAhead),
 }
 
@@ -136,10 +137,6 @@ impl ReadAhead {
         }
     }
 }
-
-/// Largest chunk (compressed or not) or record a log may hold; a bigger one is taken for a
-/// corrupt length rather than allocated.
-pub const MAX_RECORD_BYTES: usize = 1 << 30;
 
 /// An MCAP log read with positioned reads, chunk by chunk, so memory stays bounded however
 /// long the log is.
@@ -493,32 +490,17 @@ impl LogReader {
         self.check_records(index, records.len(), index.uncompressed_size)?;
         messages.clear();
         let mut in_order = true;
-        let mut at = 0;
-        while at < records.len() {
-            let Some((&[opcode], rest)) = records[at..].split_first_chunk() else {
-                unreachable!("at < records.len()")
-            };
-            let Some((len, rest)) = rest.split_first_chunk() else {
-                return Err(bad(at, "is cut short"));
-            };
-            let len = u64::from_le_bytes(*len);
-            if len > MAX_RECORD_BYTES as u64 || len > rest.len() as u64 {
-                return Err(bad(
-                    at,
-                    &format!("claims {len} bytes, past the chunk's end"),
-                ));
-            }
-            let body = at + 9..at + 9 + len as usize;
-            if opcode == mcap::records::op::MESSAGE {
-                if body.len() < HEADER {
-                    return Err(bad(at, "is a message too short for its header"));
+        for raw in chunk::records(records) {
+            let raw = raw.map_err(|cut| bad(cut.at, &cut.what))?;
+            if raw.opcode == mcap::records::op::MESSAGE {
+                if raw.body.len() < HEADER {
+                    return Err(bad(raw.at, "is a message too short for its header"));
                 }
-                let log_time =
-                    u64::from_le_bytes(records[body.start + 6..][..8].try_into().unwrap());
+                let log_time = u64::from_le_bytes(raw.body[6..14].try_into().unwrap());
                 in_order &= messages.last().is_none_or(|&(t, _, _)| t <= log_time);
-                messages.push((log_time, body.start, body.end));
+                let start = raw.at + 9;
+                messages.push((log_time, start, start + raw.body.len()));
             }
-            at = body.end;
         }
         if !in_order {
             messages.sort_by_key(|&(log_time, start, _)| (log_time, start));
@@ -548,15 +530,10 @@ impl LogReader {
     }
 
     /// Reads chunk `k` of the summary into `f` and decompresses its records.
-    fn fetch(
-        &self,
-        k: usize,
-        f: &mut Fetched,
-        unpacker: &mut super::recover::Unpacker,
-    ) -> Result<()> {
+    fn fetch(&self, k: usize, f: &mut Fetched, unpacker: &mut Unpacker) -> Result<()> {
         f.index = k;
         let chunk = self.read_chunk(&self.summary.chunk_indexes[k], &mut f.raw)?;
-        f.records = super::recover::chunk_records_into(
+        f.records = chunk::chunk_records_into(
             chunk.record.get(9..).unwrap_or_default(),
             unpacker,
             &mut f.unpacked,
@@ -584,7 +561,7 @@ impl LogReader {
         for first in 0..readers {
             let (sender, order, recycled) = (sender.clone(), order.clone(), recycled.clone());
             scope.spawn(move || {
-                let mut unpacker = super::recover::Unpacker::default();
+                let mut unpacker = Unpacker::default();
                 for &k in order.iter().skip(1 + first).step_by(readers) {
                     let spare = recycled.lock().ok().and_then(|r| r.try_recv().ok());
                     let mut f = spare.unwrap_or_default();
@@ -598,7 +575,7 @@ impl LogReader {
         let mut early = HashMap::new();
         if let Some(&k) = order.first() {
             let mut f = Fetched::default();
-            let done = self.fetch(k, &mut f, &mut super::recover::Unpacker::default());
+            let done = self.fetch(k, &mut f, &mut Unpacker::default());
             early.insert(k, done.map(|()| f));
         }
         ReadAhead {
@@ -738,21 +715,13 @@ fn skipped_records(len: usize) -> Vec<u8> {
 }
 
 /// The messages the message index records in `bytes` list.
-fn message_count(mut bytes: &[u8]) -> usize {
-    let mut n = 0;
-    while bytes.len() >= 9 {
-        let len = u64::from_le_bytes(bytes[1..9].try_into().expect("8 bytes")) as usize;
-        let Some(body) = bytes.get(9..9 + len) else {
-            break;
-        };
-        if bytes[0] == mcap::records::op::MESSAGE_INDEX && body.len() >= 6 {
-            // channel id (2), then the entries' byte length (4), 16 bytes an entry.
-            let entries = u32::from_le_bytes(body[2..6].try_into().expect("4 bytes")) as usize;
-            n += entries / 16;
-        }
-        bytes = &bytes[9 + len..];
-    }
-    n
+fn message_count(bytes: &[u8]) -> usize {
+    chunk::records(bytes)
+        .map_while(|r| r.ok())
+        .filter(|r| r.opcode == mcap::records::op::MESSAGE_INDEX && r.body.len() >= 6)
+        // channel id (2), then the entries' byte length (4), 16 bytes an entry.
+        .map(|r| u32::from_le_bytes(r.body[2..6].try_into().expect("4 bytes")) as usize / 16)
+        .sum()
 }
 
 fn owned_channel(channel: &mcap::Channel<'_>) -> mcap::Channel<'static> {

@@ -10,7 +10,7 @@ use std::sync::Arc;
 
 use mcap::records::{Record, op};
 
-use super::reader::MAX_RECORD_BYTES;
+use super::chunk::{self, MAX_RECORD_BYTES};
 use crate::error::{Error, Result};
 
 /// A record the scan found, in file order.
@@ -50,7 +50,6 @@ pub struct ScanReport {
 }
 
 /// Largest chunk, uncompressed, that a scan decompresses.
-const MAX_CHUNK_BYTES: u64 = MAX_RECORD_BYTES as u64;
 
 fn damaged(path: &Path, offset: u64, what: String, strict: bool) -> Result<String> {
     let message = format!("chunk at byte offset {offset}: {what}; its messages are skipped");
@@ -100,7 +99,7 @@ pub(crate) fn scan(
                 body.clear();
                 body.resize((size - pos - 9) as usize, 0);
                 file.read_exact_at(&mut body, pos + 9).map_err(io)?;
-                if let Some(records) = cut_chunk_records(&body) {
+                if let Some(records) = chunk::cut_chunk_records(&body) {
                     let n = records_in(&records, pos, path, visit)?;
                     report.messages += n;
                     report.cut_chunk_messages = n;
@@ -118,7 +117,7 @@ pub(crate) fn scan(
             }
             op::CHUNK => {
                 report.chunks += 1;
-                match chunk_records(&body) {
+                match chunk::chunk_records(&body) {
                     Ok(records) => {
                         let n = records_in(&records, pos, path, visit)?;
                         report.messages += n;
@@ -157,102 +156,6 @@ pub(crate) fn scan(
     Ok(report)
 }
 
-/// A chunk's records, decompressed and CRC-checked, or what is wrong with it.
-pub(crate) fn chunk_records(body: &[u8]) -> std::result::Result<Vec<u8>, String> {
-    let mut records = Vec::new();
-    chunk_records_into(body, &mut Unpacker::default(), &mut records)?;
-    Ok(records)
-}
-
-/// Decompression state kept from chunk to chunk.
-#[derive(Default)]
-pub(crate) struct Unpacker {
-    zstd: Option<zstd::bulk::Decompressor<'static>>,
-}
-
-/// Decompresses and CRC-checks a chunk's records into `records` (whose allocation is reused),
-/// or says what is wrong with it.
-pub(crate) fn chunk_records_into(
-    body: &[u8],
-    unpacker: &mut Unpacker,
-    records: &mut Vec<u8>,
-) -> std::result::Result<(), String> {
-    let Record::Chunk { header, data } =
-        mcap::parse_record(op::CHUNK, body).map_err(|e| format!("unreadable header ({e})"))?
-    else {
-        return Err("not a chunk".into());
-    };
-    if header.uncompressed_size > MAX_CHUNK_BYTES {
-        return Err(format!(
-            "claims {} bytes uncompressed, more than the {MAX_CHUNK_BYTES} a chunk may hold",
-            header.uncompressed_size
-        ));
-    }
-    let want = header.uncompressed_size as usize;
-    records.clear();
-    match header.compression.as_str() {
-        "" => records.extend_from_slice(&data),
-        "zstd" => {
-            let zstd = match &mut unpacker.zstd {
-                Some(d) => d,
-                none => {
-                    none.insert(zstd::bulk::Decompressor::new().map_err(|e| format!("zstd: {e}"))?)
-                }
-            };
-            records.reserve_exact(want);
-            zstd.decompress_to_buffer(&data[..], records)
-                .map_err(|e| format!("zstd: {e}"))?;
-        }
-        "lz4" => {
-            records.reserve_exact(want);
-            let mut decoder = lz4::Decoder::new(&data[..]).map_err(|e| format!("lz4: {e}"))?;
-            std::io::copy(&mut decoder, records).map_err(|e| format!("lz4: {e}"))?;
-        }
-        other => return Err(format!("unknown compression {other:?}")),
-    };
-    if records.len() != want {
-        return Err(format!(
-            "decompresses to {} bytes, not the {want} its header says",
-            records.len()
-        ));
-    }
-    if header.uncompressed_crc != 0 && crc32fast::hash(records) != header.uncompressed_crc {
-        return Err("CRC mismatch".into());
-    }
-    Ok(())
-}
-
-/// What can be decompressed of a chunk whose end is cut off: `body` is its record from the
-/// header on, as far as the file goes. Whole records at the start of the result are sound
-/// messages (the CRC, of the whole, cannot be checked).
-fn cut_chunk_records(body: &[u8]) -> Option<Vec<u8>> {
-    use std::io::Read;
-    let u64_at = |at: usize| Some(u64::from_le_bytes(body.get(at..at + 8)?.try_into().ok()?));
-    let uncompressed_size = u64_at(16)?.min(MAX_CHUNK_BYTES);
-    let name_len = u32::from_le_bytes(body.get(28..32)?.try_into().ok()?) as usize;
-    let compression = std::str::from_utf8(body.get(32..32 + name_len)?).ok()?;
-    let data = body.get(32 + name_len + 8..)?;
-    let mut out = Vec::new();
-    let limit = uncompressed_size;
-    // Decoding stops with an error where the data does; what came before is kept.
-    let _ = match compression {
-        "" => {
-            out.extend_from_slice(&data[..data.len().min(limit as usize)]);
-            Ok(0)
-        }
-        "zstd" => zstd::stream::read::Decoder::new(data)
-            .ok()?
-            .take(limit)
-            .read_to_end(&mut out),
-        "lz4" => lz4::Decoder::new(data)
-            .ok()?
-            .take(limit)
-            .read_to_end(&mut out),
-        _ => return None,
-    };
-    Some(out)
-}
-
 /// Visits the records inside a chunk (at `offset` in the file); returns the messages.
 fn records_in(
     records: &[u8],
@@ -260,18 +163,10 @@ fn records_in(
     path: &Path,
     visit: &mut dyn FnMut(Found<'_>) -> Result<()>,
 ) -> Result<u64> {
-    let mut at = 0usize;
     let mut messages = 0;
-    while at + 9 <= records.len() {
-        let opcode = records[at];
-        let len = u64::from_le_bytes(records[at + 1..at + 9].try_into().expect("8 bytes"));
-        let end = (at as u64 + 9).saturating_add(len);
-        if end > records.len() as u64 {
-            break; // Checked by the CRC; a chunk written without one may end short.
-        }
-        let body = &records[at + 9..end as usize];
-        messages += record(opcode, body, offset, path, visit)?;
-        at = end as usize;
+    // A cut is checked by the CRC; a chunk written without one may end short.
+    for raw in chunk::records(records).map_while(|r| r.ok()) {
+        messages += record(raw.opcode, raw.body, offset, path, visit)?;
     }
     Ok(messages)
 }
