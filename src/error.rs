@@ -47,9 +47,18 @@ pub enum Error {
         available: usize,
     },
 
-    /// A dataset folder is missing or holds no scans.
+    /// A dataset folder is missing or holds no scans, or a scan cannot be held in a message.
     #[error("{}: {message}", path.display())]
     Dataset { path: PathBuf, message: String },
+
+    /// An output cannot go where it was asked to: its folder does not exist, or a picture
+    /// folder is there already with files in it.
+    #[error("{}: {message}", path.display())]
+    Output { path: PathBuf, message: String },
+
+    /// A file that should be an MCAP log does not start with MCAP's magic.
+    #[error("{}: not an MCAP file (no MCAP magic at byte 0)", path.display())]
+    NotMcap { path: PathBuf },
 
     /// An MCAP file could not be read or written.
     #[error("{}: {source}", path.display())]
@@ -74,9 +83,24 @@ pub enum Error {
     /// The Rerun recording could not be started or written.
     #[error("rerun: {message}")]
     Viewer { message: String },
-    /// A command-line value is out of range or malformed.
-    #[error("{name}: {message}")]
-    Argument { name: String, message: String },
+
+    /// A schema or channel id of a log being written is taken by another one: two inputs
+    /// disagree, or a log holds more than 65535 channels.
+    #[error("{name}: {what} id {id} is already taken{}", taken_by(by))]
+    IdTaken {
+        what: &'static str,
+        id: u16,
+        name: String,
+        by: Option<String>,
+    },
+}
+
+/// Who holds a taken id, for [`Error::IdTaken`]: nobody named means the ids ran out.
+fn taken_by(by: &Option<String>) -> String {
+    match by {
+        Some(holder) => format!(" by {holder}"),
+        None => "; a log holds at most 65535 channels".into(),
+    }
 }
 
 impl Error {

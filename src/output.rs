@@ -14,7 +14,7 @@ pub fn existing_parent(destination: &Path) -> Result<PathBuf> {
         _ => PathBuf::from("."),
     };
     if !parent.is_dir() {
-        return Err(Error::Dataset {
+        return Err(Error::Output {
             path: destination.to_path_buf(),
             message: format!("output folder {} does not exist", parent.display()),
         });

@@ -11,10 +11,9 @@ use mcap::records::{ChunkHeader, Record, op};
 /// before anything is allocated for it.
 pub const MAX_RECORD_BYTES: usize = 1 << 30;
 
-/// One record among a chunk's (or a file's) records: its byte offset there, opcode and body.
+/// One record among a chunk's (or a file's) records: its opcode and body.
 #[derive(Debug, Clone, Copy)]
 pub struct RawRecord<'a> {
-    pub at: usize,
     pub opcode: u8,
     pub body: &'a [u8],
 }
@@ -52,7 +51,6 @@ pub fn records(bytes: &[u8]) -> impl Iterator<Item = Result<RawRecord<'_>, Cut>>
         }
         at = start + 9 + len as usize;
         Some(Ok(RawRecord {
-            at: start,
             opcode,
             body: &rest[..len as usize],
         }))
@@ -169,11 +167,8 @@ mod tests {
         bytes.extend(record(op::SCHEMA, b""));
         let whole: Vec<_> = records(&bytes).map(|r| r.unwrap()).collect();
         assert_eq!(whole.len(), 2);
-        assert_eq!(
-            (whole[0].at, whole[0].opcode, whole[0].body),
-            (0, op::MESSAGE, &b"abc"[..])
-        );
-        assert_eq!((whole[1].at, whole[1].body.len()), (12, 0));
+        assert_eq!((whole[0].opcode, whole[0].body), (op::MESSAGE, &b"abc"[..]));
+        assert_eq!((whole[1].opcode, whole[1].body.len()), (op::SCHEMA, 0));
         let cut = &bytes[..bytes.len() - 3];
         let found: Vec<_> = records(cut).collect();
         assert_eq!(found.len(), 2);

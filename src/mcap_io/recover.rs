@@ -49,8 +49,6 @@ pub struct ScanReport {
     pub warnings: Vec<String>,
 }
 
-/// Largest chunk, uncompressed, that a scan decompresses.
-
 fn damaged(path: &Path, offset: u64, what: String, strict: bool) -> Result<String> {
     let message = format!("chunk at byte offset {offset}: {what}; its messages are skipped");
     if strict {

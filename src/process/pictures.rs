@@ -24,7 +24,7 @@ impl PictureDir {
                 .map(|mut d| d.next().is_none())
                 .unwrap_or(false);
             if !empty {
-                return Err(Error::Dataset {
+                return Err(Error::Output {
                     path: destination.into(),
                     message: "exists and is not an empty folder; pictures are not written over other files".into(),
                 });

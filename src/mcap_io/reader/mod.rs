@@ -14,7 +14,12 @@ use mcap::records::ChunkIndex;
 use mcap::sans_io::indexed_reader::{IndexedReadEvent, IndexedReader, IndexedReaderOptions};
 use mcap::sans_io::summary_reader::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
 
-use super::chunk::{self, MAX_RECORD_BYTES, Unpacker};
+use super::chunk::{self, MAX_RECORD_BYTES};
+use ahead::{Chunks, Fetched};
+
+mod ahead;
+#[cfg(test)]
+mod tests;
 use crate::error::{Error, Result};
 
 /// One message of the input log.
@@ -55,89 +60,6 @@ pub struct RawChunk<'a> {
     pub message_indexes: &'a [u8],
 }
 
-/// A chunk as fetched: its index in the summary, its bytes as stored (the record and its
-/// message indexes), and its records decompressed, or what is wrong with them.
-struct Fetched {
-    index: usize,
-    raw: Vec<u8>,
-    unpacked: Vec<u8>,
-    records: std::result::Result<(), String>,
-}
-
-impl Default for Fetched {
-    fn default() -> Self {
-        Fetched {
-            index: 0,
-            raw: Vec::new(),
-            unpacked: Vec::new(),
-            records: Ok(()),
-        }
-    }
-}
-
-/// Where [`LogReader::for_each`] gets its chunks: read here when asked for, into buffers
-/// kept from chunk to chunk, or from a thread reading ahead.
-enum Chunks {
-    Here(Box<(Fetched, Unpacker)>),
-    Ahead(ReadAhead),
-}
-
-impl Chunks {
-    /// Chunk `k` of the summary.
-    fn take(&mut self, reader: &LogReader, k: usize) -> Result<Fetched> {
-        match self {
-            Chunks::Here(here) => {
-                let (f, unpacker) = &mut **here;
-                let mut f = std::mem::take(f);
-                reader.fetch(k, &mut f, unpacker)?;
-                Ok(f)
-            }
-            Chunks::Ahead(ahead) => ahead.take(k),
-        }
-    }
-
-    /// Hands a chunk's buffers back for the next one.
-    fn recycle(&mut self, f: Fetched) {
-        match self {
-            Chunks::Here(here) => here.0 = f,
-            Chunks::Ahead(ahead) => {
-                let _ = ahead.recycle.send(f);
-            }
-        }
-    }
-}
-
-/// The reading side of [`LogReader::read_ahead`].
-struct ReadAhead {
-    fetched: std::sync::mpsc::Receiver<Result<Fetched>>,
-    recycle: std::sync::mpsc::Sender<Fetched>,
-    /// Chunks that arrived before they were asked for.
-    early: HashMap<usize, Result<Fetched>>,
-    path: PathBuf,
-}
-
-impl ReadAhead {
-    /// The chunk with summary index `k`.
-    fn take(&mut self, k: usize) -> Result<Fetched> {
-        if let Some(f) = self.early.remove(&k) {
-            return f;
-        }
-        loop {
-            let Ok(f) = self.fetched.recv() else {
-                return Err(Error::Log {
-                    path: self.path.clone(),
-                    message: format!("chunk {k} of the summary was asked for twice"),
-                });
-            };
-            let f = f?;
-            if f.index == k {
-                return Ok(f);
-            }
-            self.early.insert(f.index, Ok(f));
-        }
-    }
-}
-
 /// An MCAP log read with positioned reads, chunk by chunk, so memory stays bounded however
 /// long the log is.
 pub struct LogReader {
@@ -155,10 +77,7 @@ impl LogReader {
     pub fn open(path: &Path) -> Result<LogReader> {
         let mut file = File::open(path).map_err(|e| Error::io(path, e))?;
         let size = file.metadata().map_err(|e| Error::io(path, e))?.len();
-        let not_mcap = || Error::Log {
-            path: path.into(),
-            message: "not an MCAP file (no MCAP magic at byte 0)".into(),
-        };
+        let not_mcap = || Error::NotMcap { path: path.into() };
         let mut magic = [0u8; 8];
         file.read_exact_at(&mut magic, 0).map_err(|_| not_mcap())?;
         if magic != mcap::MAGIC {
@@ -203,13 +122,7 @@ impl LogReader {
     pub fn open_or_recover(path: &Path, strict: bool) -> Result<LogReader> {
         match Self::open(path) {
             Ok(reader) => Ok(reader),
-            Err(Error::Io { path, source }) => Err(Error::Io { path, source }),
-            Err(Error::Log { message, .. }) if message.starts_with("not an MCAP") => {
-                Err(Error::Log {
-                    path: path.into(),
-                    message,
-                })
-            }
+            Err(e @ (Error::Io { .. } | Error::NotMcap { .. })) => Err(e),
             Err(why) => {
                 let file = File::open(path).map_err(|e| Error::io(path, e))?;
                 let size = file.metadata().map_err(|e| Error::io(path, e))?.len();
@@ -280,9 +193,9 @@ impl LogReader {
     }
 
     /// [`for_each_read_ahead`](Self::for_each_read_ahead), skipping the chunks whose message
-    /// indexes show none of `topics`' messages where the chunks left do not overlap in time
-    /// (the other messages of the chunks read are visited too). A pass that wants a few topics
-    /// of a log then leaves the rest undecompressed: the input's chunks of a processed log.
+    /// indexes show none of `topics`' messages (the other messages of the chunks read are
+    /// visited too). A pass that wants a few topics of a log then leaves the rest
+    /// undecompressed: the input's chunks of a processed log.
     pub fn for_each_read_ahead_of(
         &self,
         topics: Option<&[&str]>,
@@ -295,20 +208,16 @@ impl LogReader {
         if self.summary.chunk_indexes.is_empty() {
             return self.for_each_in_file_order(|m| visit(LogEvent::Message(m)));
         }
-        let all = self.chunk_order();
-        let mut order = all.clone();
+        let mut wanted: Vec<usize> = (0..self.summary.chunk_indexes.len()).collect();
         if let Some(topics) = topics {
-            let wanted: Vec<u16> = (self.summary.channels.values())
+            let ids: Vec<u16> = (self.summary.channels.values())
                 .filter(|c| topics.contains(&c.topic.as_str()))
                 .map(|c| c.id)
                 .collect();
-            order.retain(|&k| {
+            wanted.retain(|&k| {
                 let indexes = &self.summary.chunk_indexes[k].message_index_offsets;
-                indexes.is_empty() || wanted.iter().any(|id| indexes.contains_key(id))
+                indexes.is_empty() || ids.iter().any(|id| indexes.contains_key(id))
             });
-        }
-        if self.are_apart(&order) {
-            return self.for_each_disjoint(readers, &order, visit);
         }
         let fail = |e| Error::mcap(&self.path, e);
         let options = IndexedReaderOptions::new().with_record_length_limit(MAX_RECORD_BYTES);
@@ -316,20 +225,21 @@ impl LogReader {
         // is checked, as if they were stored uncompressed; a damaged chunk is handed over as
         // one record of an unknown (skipped) kind instead, and reported.
         let mut plain = self.summary.clone();
+        plain.chunk_indexes = wanted
+            .iter()
+            .map(|&k| plain.chunk_indexes[k].clone())
+            .collect();
         for c in &mut plain.chunk_indexes {
             c.compression = String::new();
             c.compressed_size = c.uncompressed_size;
         }
-        let by_offset: HashMap<u64, usize> = plain
-            .chunk_indexes
-            .iter()
-            .enumerate()
-            .filter_map(|(k, c)| Some((c.compressed_data_offset().ok()?, k)))
+        let by_offset: HashMap<u64, usize> = (plain.chunk_indexes.iter().zip(&wanted))
+            .filter_map(|(c, &k)| Some((c.compressed_data_offset().ok()?, k)))
             .collect();
         let mut reader = IndexedReader::new_with_options(&plain, options).map_err(fail)?;
         std::thread::scope(|scope| {
             let mut chunks = if readers > 0 {
-                Chunks::Ahead(self.read_ahead(scope, readers, all))
+                Chunks::Ahead(self.read_ahead(scope, readers, self.chunk_order(&wanted)))
             } else {
                 Chunks::Here(Box::default())
             };
@@ -383,51 +293,13 @@ impl LogReader {
         })
     }
 
-    /// Whether none of the chunks `order` (in [`Self::chunk_order`]) starts before the one
-    /// before it ends. The indexed reader then never holds two at once, and yields each one's
-    /// messages by log time and, at equal times, in file order — which
-    /// [`Self::for_each_disjoint`] does from the decompressed records themselves, without
-    /// copying them into the reader first.
-    fn are_apart(&self, order: &[usize]) -> bool {
+    /// Chunks `wanted` in the order the indexed reader asks for them: by their first log
+    /// time, then their place.
+    fn chunk_order(&self, wanted: &[usize]) -> Vec<usize> {
         let chunks = &self.summary.chunk_indexes;
-        order
-            .windows(2)
-            .all(|w| chunks[w[1]].message_start_time >= chunks[w[0]].message_end_time)
-    }
-
-    /// The chunks in the order the indexed reader asks for them: by their first log time, then
-    /// their place.
-    fn chunk_order(&self) -> Vec<usize> {
-        let chunks = &self.summary.chunk_indexes;
-        let mut order: Vec<usize> = (0..chunks.len()).collect();
+        let mut order = wanted.to_vec();
         order.sort_by_key(|&k| (chunks[k].message_start_time, chunks[k].chunk_start_offset));
         order
-    }
-
-    /// [`Self::for_each_read_ahead`] over chunks `order` that do not overlap in time.
-    fn for_each_disjoint(
-        &self,
-        readers: usize,
-        order: &[usize],
-        mut visit: impl FnMut(LogEvent<'_>) -> Result<()>,
-    ) -> Result<()> {
-        std::thread::scope(|scope| {
-            let mut chunks = if readers > 0 {
-                Chunks::Ahead(self.read_ahead(scope, readers, order.to_vec()))
-            } else {
-                Chunks::Here(Box::default())
-            };
-            let mut messages = Vec::new();
-            for &k in order {
-                let index = &self.summary.chunk_indexes[k];
-                let (fetched, whole) = self.take_chunk(k, &mut chunks, &mut visit)?;
-                if whole {
-                    self.visit_messages(index, &fetched.unpacked, &mut messages, &mut visit)?;
-                }
-                chunks.recycle(fetched);
-            }
-            Ok(())
-        })
     }
 
     /// Chunk `k` of the summary, from `chunks`, once `visit` has seen it: as stored, if its
@@ -465,125 +337,6 @@ impl LogReader {
                 index.chunk_start_offset
             ),
         })
-    }
-
-    /// Visits the messages among a chunk's decompressed `records` by log time, and at equal
-    /// times in file order, as the indexed reader yields them. `messages` is a buffer kept
-    /// from chunk to chunk.
-    fn visit_messages(
-        &self,
-        index: &ChunkIndex,
-        records: &[u8],
-        messages: &mut Vec<(u64, usize, usize)>,
-        visit: &mut impl FnMut(LogEvent<'_>) -> Result<()>,
-    ) -> Result<()> {
-        /// A message record's channel id, sequence, log time and publish time.
-        const HEADER: usize = 2 + 4 + 8 + 8;
-        let bad = |at: usize, what: &str| Error::Log {
-            path: self.path.clone(),
-            message: format!(
-                "chunk at byte offset {}: record at byte {at} of its {} bytes of records {what}",
-                index.chunk_start_offset,
-                records.len()
-            ),
-        };
-        self.check_records(index, records.len(), index.uncompressed_size)?;
-        messages.clear();
-        let mut in_order = true;
-        for raw in chunk::records(records) {
-            let raw = raw.map_err(|cut| bad(cut.at, &cut.what))?;
-            if raw.opcode == mcap::records::op::MESSAGE {
-                if raw.body.len() < HEADER {
-                    return Err(bad(raw.at, "is a message too short for its header"));
-                }
-                let log_time = u64::from_le_bytes(raw.body[6..14].try_into().unwrap());
-                in_order &= messages.last().is_none_or(|&(t, _, _)| t <= log_time);
-                let start = raw.at + 9;
-                messages.push((log_time, start, start + raw.body.len()));
-            }
-        }
-        if !in_order {
-            messages.sort_by_key(|&(log_time, start, _)| (log_time, start));
-        }
-        for &(log_time, start, end) in messages.iter() {
-            let body = &records[start..end];
-            let channel_id = u16::from_le_bytes(body[..2].try_into().unwrap());
-            let channel = self
-                .summary
-                .channels
-                .get(&channel_id)
-                .ok_or_else(|| Error::Log {
-                    path: self.path.clone(),
-                    message: format!(
-                        "message at log time {log_time} names unknown channel {channel_id}"
-                    ),
-                })?;
-            visit(LogEvent::Message(InputMessage {
-                channel,
-                sequence: u32::from_le_bytes(body[2..6].try_into().unwrap()),
-                log_time,
-                publish_time: u64::from_le_bytes(body[14..22].try_into().unwrap()),
-                data: &body[HEADER..],
-            }))?;
-        }
-        Ok(())
-    }
-
-    /// Reads chunk `k` of the summary into `f` and decompresses its records.
-    fn fetch(&self, k: usize, f: &mut Fetched, unpacker: &mut Unpacker) -> Result<()> {
-        f.index = k;
-        let chunk = self.read_chunk(&self.summary.chunk_indexes[k], &mut f.raw)?;
-        f.records = chunk::chunk_records_into(
-            chunk.record.get(9..).unwrap_or_default(),
-            unpacker,
-            &mut f.unpacked,
-        );
-        Ok(())
-    }
-
-    /// Starts reading and decompressing the chunks, in the order the indexed reader asks for
-    /// them, on `readers` threads of `scope`, each holding the next chunk of its share ready.
-    /// The first chunk is read on this thread meanwhile, which has nothing else to do until
-    /// it has it: the threads start on the second.
-    fn read_ahead<'scope>(
-        &'scope self,
-        scope: &'scope std::thread::Scope<'scope, '_>,
-        readers: usize,
-        order: Vec<usize>,
-    ) -> ReadAhead {
-        let (sender, fetched) = std::sync::mpsc::sync_channel(0);
-        let (recycle, recycled) = std::sync::mpsc::channel::<Fetched>();
-        // Shared by the reading threads, which outlive this call.
-        let (order, recycled) = (
-            std::sync::Arc::new(order),
-            std::sync::Arc::new(std::sync::Mutex::new(recycled)),
-        );
-        for first in 0..readers {
-            let (sender, order, recycled) = (sender.clone(), order.clone(), recycled.clone());
-            scope.spawn(move || {
-                let mut unpacker = Unpacker::default();
-                for &k in order.iter().skip(1 + first).step_by(readers) {
-                    let spare = recycled.lock().ok().and_then(|r| r.try_recv().ok());
-                    let mut f = spare.unwrap_or_default();
-                    let done = self.fetch(k, &mut f, &mut unpacker).map(|()| f);
-                    if sender.send(done).is_err() {
-                        return; // the reader stopped
-                    }
-                }
-            });
-        }
-        let mut early = HashMap::new();
-        if let Some(&k) = order.first() {
-            let mut f = Fetched::default();
-            let done = self.fetch(k, &mut f, &mut Unpacker::default());
-            early.insert(k, done.map(|()| f));
-        }
-        ReadAhead {
-            fetched,
-            recycle,
-            early,
-            path: self.path.clone(),
-        }
     }
 
     /// Reads `len` bytes at `offset` into `buffer`, checked against the file's size.
@@ -738,151 +491,5 @@ fn owned_channel(channel: &mcap::Channel<'_>) -> mcap::Channel<'static> {
         }),
         message_encoding: channel.message_encoding.clone(),
         metadata: channel.metadata.clone(),
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// A log of `topics` whose chunks hold `chunks`' messages (topic, log time), one chunk
-    /// each, in that order, compressed with zstd or not. Each message's sequence number is its
-    /// place in the file, and its data that number.
-    fn write_log(
-        path: &Path,
-        topics: &[&str],
-        chunks: &[Vec<(usize, u64)>],
-        compression: Option<mcap::Compression>,
-    ) {
-        let file = std::io::BufWriter::new(File::create(path).unwrap());
-        let mut log = mcap::WriteOptions::new()
-            .compression(compression)
-            .chunk_size(None)
-            .create(file)
-            .unwrap();
-        let schema = log.add_schema("s", "ros2msg", b"uint8 x").unwrap();
-        let channels: Vec<u16> = (topics.iter())
-            .map(|t| {
-                log.add_channel(schema, t, "cdr", &Default::default())
-                    .unwrap()
-            })
-            .collect();
-        let mut sequence = 0u32;
-        for chunk in chunks {
-            for &(topic, log_time) in chunk {
-                let header = mcap::records::MessageHeader {
-                    channel_id: channels[topic],
-                    sequence,
-                    log_time,
-                    publish_time: log_time + 1,
-                };
-                log.write_to_known_channel(&header, &sequence.to_le_bytes())
-                    .unwrap();
-                sequence += 1;
-            }
-            log.flush().unwrap();
-        }
-        log.finish().unwrap();
-    }
-
-    #[test]
-    fn a_pass_over_some_topics_skips_the_chunks_without_them() {
-        // Chunks of /a, of /b, and of both, apart in time.
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("topics.mcap");
-        let chunks = [
-            vec![(0, 0), (0, 1)],
-            vec![(1, 2)],
-            vec![(1, 3), (0, 4)],
-            vec![(1, 5)],
-        ];
-        write_log(&path, &["/a", "/b"], &chunks, None);
-        let reader = LogReader::open(&path).unwrap();
-        for (topics, chunks_read, times) in [
-            (Some(&["/a"][..]), 2, vec![0, 1, 3, 4]),
-            (Some(&["/b"][..]), 3, vec![2, 3, 4, 5]),
-            (Some(&[][..]), 0, vec![]),
-            (None, 4, vec![0, 1, 2, 3, 4, 5]),
-        ] {
-            for readers in [0, 1, 2] {
-                let (mut read, mut seen) = (0, Vec::new());
-                reader
-                    .for_each_read_ahead_of(topics, readers, |event| {
-                        match event {
-                            LogEvent::Chunk(_) => read += 1,
-                            LogEvent::Message(m) => seen.push(m.log_time),
-                            LogEvent::Damaged(d) => panic!("{d}"),
-                        }
-                        Ok(())
-                    })
-                    .unwrap();
-                assert_eq!(
-                    (read, &seen),
-                    (chunks_read, &times),
-                    "{topics:?}, {readers} readers"
-                );
-            }
-        }
-    }
-
-    #[test]
-    fn messages_come_by_log_time_then_file_order_however_the_chunks_lie() {
-        let cases: [&[&[u64]]; 4] = [
-            // Apart, with a time shared across a chunk boundary: read chunk by chunk.
-            &[&[0, 10, 20], &[20, 30], &[40]],
-            // Out of order within a chunk, with ties.
-            &[&[0, 30, 10, 10, 5], &[30, 40]],
-            // Overlapping: the mcap crate's reader merges them.
-            &[&[0, 50], &[10, 60], &[5, 70]],
-            // Written out of time order, apart once sorted by time.
-            &[&[20, 30], &[0, 10]],
-        ];
-        let dir = tempfile::tempdir().unwrap();
-        for (n, chunks) in cases.iter().enumerate() {
-            for compression in [None, Some(mcap::Compression::Zstd)] {
-                let path = dir.path().join(format!("{n}.mcap"));
-                let in_chunks: Vec<Vec<(usize, u64)>> = (chunks.iter())
-                    .map(|c| c.iter().map(|&t| (0, t)).collect())
-                    .collect();
-                write_log(&path, &["/t"], &in_chunks, compression);
-                let mut expected: Vec<(u32, u64)> = chunks
-                    .iter()
-                    .flat_map(|c| c.iter())
-                    .enumerate()
-                    .map(|(i, &t)| (i as u32, t))
-                    .collect();
-                expected.sort_by_key(|&(_, t)| t);
-                let reader = LogReader::open(&path).unwrap();
-                assert_eq!(
-                    reader.are_apart(&reader.chunk_order()),
-                    n != 2,
-                    "case {n}: which chunks are apart"
-                );
-                for readers in [0, 1, 2] {
-                    let mut seen = Vec::new();
-                    let mut chunks_seen = 0;
-                    reader
-                        .for_each_read_ahead(readers, |event| {
-                            match event {
-                                LogEvent::Chunk(_) => chunks_seen += 1,
-                                LogEvent::Message(m) => {
-                                    assert_eq!(m.data, m.sequence.to_le_bytes());
-                                    assert_eq!(m.publish_time, m.log_time + 1);
-                                    assert_eq!(m.channel.topic, "/t");
-                                    seen.push((m.sequence, m.log_time));
-                                }
-                                LogEvent::Damaged(d) => panic!("{d}"),
-                            }
-                            Ok(())
-                        })
-                        .unwrap();
-                    assert_eq!(
-                        seen, expected,
-                        "case {n}, {readers} readers, {compression:?}"
-                    );
-                    assert_eq!(chunks_seen, chunks.len());
-                }
-            }
-        }
     }
 }
