@@ -369,22 +369,31 @@ mod tests {
         assert_eq!(buffer.root_of("lidar"), "world");
     }
 
+    /// A buffer keeping `history_ns` of `world -> lidar`, with a sample at each of
+    /// `seconds` after a real date (1.7e9 s), at x = the second; and that date in ns.
+    fn history(history_ns: u64, seconds: &[u64]) -> (TfBuffer, u64) {
+        let start = 1_700_000_000 * 1_000_000_000;
+        let mut buffer = TfBuffer::new(TfParams {
+            history_ns,
+            ..TfParams::default()
+        });
+        for &k in seconds {
+            let sample = tf(
+                "world",
+                "lidar",
+                start + k * 1_000_000_000,
+                at(k as f64, 0.0),
+            );
+            let _ = buffer.insert(&sample, false);
+        }
+        (buffer, start)
+    }
+
     /// Issue 18: `history_ns: u64::MAX` wrapped the eviction test around, so a log stamped at a
     /// real date kept only its last two samples.
     #[test]
     fn an_unbounded_history_keeps_every_sample_of_a_log_at_a_real_date() {
-        let start = 1_700_000_000 * 1_000_000_000;
-        let mut buffer = TfBuffer::new(TfParams {
-            history_ns: u64::MAX,
-            ..TfParams::default()
-        });
-        for k in 0..100u64 {
-            let x = k as f64;
-            let _ = buffer.insert(
-                &tf("world", "lidar", start + k * 1_000_000_000, at(x, 0.0)),
-                false,
-            );
-        }
+        let (buffer, start) = history(u64::MAX, &(0..100).collect::<Vec<_>>());
         let pose = buffer
             .lookup("world", "lidar", start + 500_000_000)
             .unwrap();
@@ -393,22 +402,7 @@ mod tests {
 
     #[test]
     fn samples_older_than_the_history_are_dropped_but_the_last_two() {
-        let start = 1_700_000_000 * 1_000_000_000;
-        let mut buffer = TfBuffer::new(TfParams {
-            history_ns: 10_000_000_000,
-            ..TfParams::default()
-        });
-        for k in 0..=30u64 {
-            let _ = buffer.insert(
-                &tf(
-                    "world",
-                    "lidar",
-                    start + k * 1_000_000_000,
-                    at(k as f64, 0.0),
-                ),
-                false,
-            );
-        }
+        let (buffer, start) = history(10_000_000_000, &(0..=30).collect::<Vec<_>>());
         // 20 s .. 30 s are kept, 19 s is not.
         assert!(
             buffer
@@ -419,21 +413,7 @@ mod tests {
             .lookup("world", "lidar", start + 19_500_000_000)
             .unwrap_err();
         assert!(matches!(err, LookupError::OutOfRange { .. }), "{err}");
-        let mut sparse = TfBuffer::new(TfParams {
-            history_ns: 1,
-            ..TfParams::default()
-        });
-        for k in [0u64, 50, 100] {
-            let _ = sparse.insert(
-                &tf(
-                    "world",
-                    "lidar",
-                    start + k * 1_000_000_000,
-                    at(k as f64, 0.0),
-                ),
-                false,
-            );
-        }
+        let (sparse, start) = history(1, &[0, 50, 100]);
         let pose = sparse
             .lookup("world", "lidar", start + 75_000_000_000)
             .unwrap();

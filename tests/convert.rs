@@ -514,7 +514,10 @@ fn info_on_a_file_that_is_not_mcap_is_an_error() {
     let file = dir.path().join("x.mcap");
     std::fs::write(&file, b"definitely not an mcap file").unwrap();
     let err = run_err(&["info", s(&file)]);
-    assert!(err.contains("x.mcap"), "{err}");
+    assert!(
+        err.contains("x.mcap: not an MCAP file (no MCAP magic at byte 0)"),
+        "{err}"
+    );
 }
 
 #[test]

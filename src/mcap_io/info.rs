@@ -66,6 +66,9 @@ pub struct LogInfo {
 
 /// Summarises the MCAP log in `bytes` (`path` names it in errors).
 pub fn log_info(bytes: &[u8], path: &Path) -> Result<LogInfo> {
+    if !bytes.starts_with(mcap::MAGIC) {
+        return Err(Error::NotMcap { path: path.into() });
+    }
     let fail = |e| Error::mcap(path, e);
     let (profile, library) = match mcap::read::LinearReader::new(bytes).map_err(fail)?.next() {
         Some(Ok(mcap::records::Record::Header(h))) => (h.profile, h.library),

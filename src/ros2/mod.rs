@@ -151,7 +151,7 @@ mod tests {
     }
 
     #[test]
-    fn a_length_past_the_end_is_an_error_not_an_allocation() {
+    fn a_length_past_the_end_is_an_error_naming_the_type() {
         let mut bytes = cdr::encode(&OccupancyGrid::default()).unwrap();
         let n = bytes.len();
         bytes[n - 4..].copy_from_slice(&u32::MAX.to_le_bytes());

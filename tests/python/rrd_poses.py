@@ -10,16 +10,9 @@ Transform3D translation and quaternion, by its `scan` index:
 """
 
 import json
-import subprocess
 import sys
 
-
-def run(*args):
-    out = subprocess.run(args, capture_output=True, text=True)
-    if out.returncode != 0:
-        print(f"FAIL: {' '.join(args)} exited {out.returncode}:\n{out.stderr}", file=sys.stderr)
-        sys.exit(1)
-    return out.stdout
+from rrd_rows import run
 
 
 def cells(line):
