@@ -20,6 +20,7 @@
 
 pub mod convert;
 pub mod error;
+pub mod evaluate;
 pub mod grid;
 pub mod input;
 pub mod kitti;
@@ -34,6 +35,7 @@ pub mod register;
 pub mod ros2;
 pub mod synth;
 pub mod tf;
+pub mod trajectory;
 #[cfg(feature = "rerun")]
 pub mod viz;
 pub mod voxel;
