@@ -173,6 +173,11 @@ fn view_poses_every_cloud_with_tf_on_tf_static_only() {
 }
 
 #[test]
+fn view_poses_every_cloud_when_two_share_a_log_time() {
+    check("pairs", 30, &["--pairs"]);
+}
+
+#[test]
 fn view_poses_every_cloud_of_a_log_longer_than_the_tf_history() {
     // 40 s at 2 Hz; process keeps 30 s of TF.
     check("long", 80, &["--rate", "2", "--points", "1000"]);

@@ -5,7 +5,7 @@
 //! `/scanmap/points_world`) brings its registered clouds, grids and voxel map; a converted one
 //! is registered here, and has no grids (run `process`, or `process --rerun`, for those).
 
-use std::collections::HashMap;
+use std::collections::{HashMap, VecDeque};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -95,7 +95,9 @@ pub fn view(
         history_ns: u64::MAX,
         ..TfParams::default()
     });
-    let mut clouds: HashMap<u64, Cloud> = HashMap::new();
+    // By log time, each in log order: two clouds may share one.
+    let mut clouds: HashMap<u64, VecDeque<Cloud>> = HashMap::new();
+    let mut count = 0;
     // Only the chunks holding these are read: a processed log's own chunks are left alone.
     let wanted = [
         names::TF_TOPIC,
@@ -119,15 +121,15 @@ pub fn view(
         } else if topic == cloud_topic {
             match ros2::cdr::decode::<PointCloud2>(message.data, PointCloud2::TYPE_NAME) {
                 Ok(cloud) => {
-                    let index = clouds.len();
-                    clouds.insert(
-                        message.log_time,
-                        Cloud {
-                            index,
+                    clouds
+                        .entry(message.log_time)
+                        .or_default()
+                        .push_back(Cloud {
+                            index: count,
                             stamp_ns: cloud.header.stamp.to_nanos(),
                             frame: cloud.header.frame_id.trim_start_matches('/').to_string(),
-                        },
-                    );
+                        });
+                    count += 1;
                 }
                 Err(e) => note(
                     format!("{topic} at log time {}: skipped: {e}", message.log_time),
@@ -145,6 +147,7 @@ pub fn view(
     }
     let first_frame = clouds
         .values()
+        .flatten()
         .min_by_key(|c| c.index)
         .map(|c| c.frame.clone())
         .unwrap_or_default();
@@ -167,15 +170,16 @@ pub fn view(
             return Ok(());
         };
         let topic = message.channel.topic.as_str();
-        let at = clouds
-            .get(&message.log_time)
-            .map(|c| (c.index, c.stamp_ns))
-            .unwrap_or(latest);
-        latest = at;
         if topic == points_topic {
-            let Some(cloud) = clouds.get(&message.log_time) else {
+            // The clouds of pass 1 come again in the same order; what else a scan brings (its
+            // grids, the map's increments) comes after it, at its log time.
+            let Some(cloud) = clouds
+                .get_mut(&message.log_time)
+                .and_then(VecDeque::pop_front)
+            else {
                 return Ok(());
             };
+            latest = (cloud.index, cloud.stamp_ns);
             let pose = match tf.lookup(&world, &cloud.frame, cloud.stamp_ns) {
                 Ok(pose) => pose,
                 Err(e) => {
@@ -204,7 +208,7 @@ pub fn view(
             {
                 Some((window, grid)) => {
                     grids += 1;
-                    logger.grid(at.0, at.1, kind, &window, &grid.data)?;
+                    logger.grid(latest.0, latest.1, kind, &window, &grid.data)?;
                 }
                 None => note(
                     format!(
@@ -217,7 +221,7 @@ pub fn view(
         } else if topic == names::MAP_POINTS_TOPIC
             && let Some(points) = cloud_points(&message, &mut |m| note(m, &mut warnings))
         {
-            logger.map_points(at.0, at.1, &points)?;
+            logger.map_points(latest.0, latest.1, &points)?;
         }
         Ok(())
     })?;

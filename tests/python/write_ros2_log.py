@@ -3,6 +3,7 @@
 
 usage: write_ros2_log.py OUT.mcap [--scans N] [--rate HZ] [--start-ns NS] [--points N]
                          [--chunk-size BYTES | --unchunked] [--tf-every K | --tf-static]
+                         [--pairs]
 
 Clouds are `sensor_msgs/msg/PointCloud2` on /velodyne_points in frame `velodyne`, x y z
 intensity float32. The sensor moves at constant velocity and turns at a constant rate, so
@@ -11,7 +12,8 @@ samples. `world -> velodyne` goes on /tf every K-th scan's time (and once past t
 so that every cloud lies between two samples), or once on /tf_static. A chatter topic of
 `std_msgs/msg/String` is written beside them, so that chunks hold mixed topics.
 
-Every message's log time is its stamp. Prints, as JSON on stdout, the true pose of each cloud:
+Every message's log time is its stamp; with `--pairs`, clouds go in pairs logged at the same
+time, the second one's stamp (as a driver that publishes two sensors' clouds at once). Prints, as JSON on stdout, the true pose of each cloud:
 [{"stamp_ns": …, "translation": [x, y, z], "rotation": [x, y, z, w]}, …].
 """
 
@@ -91,6 +93,7 @@ def main():
     p.add_argument("--unchunked", action="store_true")
     p.add_argument("--tf-every", type=int, default=1)
     p.add_argument("--tf-static", action="store_true")
+    p.add_argument("--pairs", action="store_true")
     a = p.parse_args()
 
     if a.unchunked:
@@ -141,7 +144,8 @@ def main():
             "data": data,
             "is_dense": True,
         }
-        writer.write_message("/velodyne_points", cloud_schema, cloud, log_time=ns)
+        cloud_log_time = a.start_ns + (i | 1) * period if a.pairs else ns
+        writer.write_message("/velodyne_points", cloud_schema, cloud, log_time=cloud_log_time)
         writer.write_message("/chatter", chatter_schema, {"data": f"scan {i}"}, log_time=ns + 1000)
         translation, rotation = pose_at(i * period / 1e9, a.tf_static)
         truth.append({"stamp_ns": ns, "translation": translation, "rotation": rotation})
