@@ -57,11 +57,18 @@ fn jobs(args: &ProcessArgs, out_dir: &std::path::Path) -> Result<Vec<Job>> {
             input: input.clone(),
             output,
             png_dir: args.png_dir.as_ref().map(|d| d.join(stem)),
+            trajectory_out: (args.trajectory_out.as_ref())
+                .map(|d| d.join(format!("{}.txt", stem.to_string_lossy()))),
         });
     }
-    if let Some(dir) = &args.png_dir {
-        std::fs::create_dir_all(dir)
-            .with_context(|| format!("cannot create --png-dir {}", dir.display()))?;
+    for (dir, flag) in [
+        (&args.png_dir, "--png-dir"),
+        (&args.trajectory_out, "--trajectory-out"),
+    ] {
+        if let Some(dir) = dir {
+            std::fs::create_dir_all(dir)
+                .with_context(|| format!("cannot create {flag} {}", dir.display()))?;
+        }
     }
     Ok(jobs)
 }

@@ -76,6 +76,8 @@ pub(super) fn run_demo(args: DemoArgs) -> Result<ExitCode> {
         voxel: 0.2,
         png_dir: Some(pictures.clone()),
         strict: false,
+        trajectory_out: None,
+        trajectory_format: TrajectoryFormat::Tum,
         rerun: cfg!(feature = "rerun")
             .then(|| format!("save:{}", args.out.join("demo.rrd").display())),
         log: default_log(),

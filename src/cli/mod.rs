@@ -19,6 +19,7 @@ use scanmap::process::{
     Event, MapperParams, Method, ProcessParams, ProcessSummary, process_observed,
 };
 use scanmap::synth::{LidarParams, SynthParams, write_sequence};
+use scanmap::trajectory::TrajectoryFormat;
 
 /// LiDAR logs into MCAP, and maps out of them.
 #[derive(Debug, Parser)]
@@ -167,6 +168,14 @@ struct ProcessArgs {
     /// Any malformed or unposed cloud is fatal.
     #[arg(long)]
     strict: bool,
+    /// Write the sensor's trajectory to this file, a line per mapped scan (with --out-dir, a
+    /// folder: one file per log, named after it, .txt).
+    #[arg(long, value_name = "FILE")]
+    trajectory_out: Option<PathBuf>,
+    /// The trajectory file's layout: tum (stamp x y z qx qy qz qw, as evo and KISS-ICP read
+    /// it) or kitti (the 12 numbers of a 3x4 [R|t]).
+    #[arg(long, value_enum, default_value_t = TrajectoryFormat::Tum)]
+    trajectory_format: TrajectoryFormat,
     #[command(flatten)]
     log: LogFlags,
     #[command(flatten)]
@@ -213,6 +222,8 @@ impl ProcessArgs {
             strict: self.strict,
             writer: self.log.writer_params(PROCESS_ZSTD_LEVEL),
             png_dir: self.png_dir.clone(),
+            trajectory_out: self.trajectory_out.clone(),
+            trajectory_format: self.trajectory_format,
             ..ProcessParams::default()
         })
     }
@@ -369,6 +380,7 @@ struct Job {
     input: PathBuf,
     output: PathBuf,
     png_dir: Option<PathBuf>,
+    trajectory_out: Option<PathBuf>,
 }
 
 impl ProcessArgs {
@@ -381,6 +393,7 @@ impl ProcessArgs {
             input: input.clone(),
             output: output.clone(),
             png_dir: self.png_dir.clone(),
+            trajectory_out: self.trajectory_out.clone(),
         })
     }
 }
@@ -389,6 +402,7 @@ impl ProcessArgs {
 fn process_log(args: &ProcessArgs, job: &Job, bar: bool, label: &str) -> Result<ProcessSummary> {
     let mut params = args.params()?;
     params.png_dir = job.png_dir.clone();
+    params.trajectory_out = job.trajectory_out.clone();
     #[cfg(feature = "rerun")]
     let mut logger = args.rerun.as_deref().map(view::scene_logger).transpose()?;
     #[cfg(feature = "rerun")]

@@ -37,6 +37,7 @@ use crate::mcap_io::{LogReader, WriterParams};
 use crate::names::GridKind;
 use crate::pointcloud::Point;
 use crate::tf::TfParams;
+use crate::trajectory::TrajectoryFormat;
 use pipeline::Run;
 
 /// What `process` does beyond the defaults.
@@ -65,6 +66,10 @@ pub struct ProcessParams {
     pub writer: WriterParams,
     /// Where to write PNGs, if anywhere.
     pub png_dir: Option<PathBuf>,
+    /// Where to write the trajectory, a line per mapped scan, if anywhere.
+    pub trajectory_out: Option<PathBuf>,
+    /// The trajectory file's layout. Default TUM.
+    pub trajectory_format: TrajectoryFormat,
 }
 
 impl ProcessParams {
@@ -88,6 +93,8 @@ impl Default for ProcessParams {
             tf_wait_ns: 500_000_000,
             writer: WriterParams::default(),
             png_dir: None,
+            trajectory_out: None,
+            trajectory_format: TrajectoryFormat::Tum,
         }
     }
 }

@@ -3,6 +3,7 @@
 //! written.
 
 use std::collections::VecDeque;
+use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{Receiver, sync_channel};
 use std::time::Instant;
@@ -19,7 +20,9 @@ use crate::grid::mapper::Mapper;
 use crate::input;
 use crate::math::Isometry;
 use crate::mcap_io::{InputMessage, LogEvent, LogReader, LogWriter};
+use crate::output::{AtomicFile, Writeback};
 use crate::ros2::{Header, PoseStamped};
+use crate::trajectory;
 
 /// A posed scan on its way through the thread pool.
 struct InFlight {
@@ -60,6 +63,8 @@ pub(super) struct Run<'p> {
     last_log_time: u64,
     map_published_at: usize,
     last_scan: Option<ScanTime>,
+    /// `--trajectory-out`, written a scan at a time and put in place after the log.
+    trajectory_out: Option<(AtomicFile, BufWriter<Writeback>)>,
 }
 
 impl<'p> Run<'p> {
@@ -79,6 +84,14 @@ impl<'p> Run<'p> {
             .as_deref()
             .map(PictureDir::create)
             .transpose()?;
+        let trajectory_out = match &params.trajectory_out {
+            Some(path) => {
+                let file = AtomicFile::create(path)?;
+                let writer = file.writer()?;
+                Some((file, writer))
+            }
+            None => None,
+        };
         let mut log = LogWriter::create(output, &params.writer)?;
         let mut warnings: Vec<String> = reader.recovered().map_or_else(Vec::new, |r| {
             let at = |w: &String| format!("{}: {w}", input.display());
@@ -116,6 +129,7 @@ impl<'p> Run<'p> {
             last_log_time: 0,
             map_published_at: 0,
             last_scan: None,
+            trajectory_out,
         })
     }
 
@@ -307,6 +321,11 @@ impl<'p> Run<'p> {
         self.counts.points += prepared.count as u64;
         // On this thread: a join would queue behind the pool's work on later scans.
         let grids = self.mapper.add(prepared.observation);
+        if let Some((file, writer)) = &mut self.trajectory_out {
+            let line = [(scan.at.stamp.to_nanos(), scan.world_from_sensor)];
+            trajectory::write(writer, self.params.trajectory_format, &line)
+                .map_err(|e| Error::io(file.path(), e))?;
+        }
         self.trajectory.push(PoseStamped {
             header: Header {
                 stamp: scan.at.stamp,
@@ -393,6 +412,11 @@ impl<'p> Run<'p> {
         }
         let added = self.out.added;
         let (output_bytes, pictures, png_dir) = self.out.finish()?;
+        if let Some((file, mut writer)) = self.trajectory_out {
+            writer.flush().map_err(|e| Error::io(file.path(), e))?;
+            drop(writer);
+            file.commit()?;
+        }
         let seconds = started.elapsed().as_secs_f64();
         Ok(ProcessSummary {
             input: self.input,
