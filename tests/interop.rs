@@ -176,10 +176,7 @@ fn schemas_in_the_log_are_byte_identical_to_rosbag2s() {
 fn a_generated_30_scan_kitti_size_sequence_converts_and_decodes_with_python_and_rerun() {
     let Some(python) = python() else { return };
     let dir = tempfile::tempdir().unwrap();
-    let seq = dir.path().join("seq");
-    synth(&seq, 30, 64, 2000);
-    let log = dir.path().join("synth.mcap");
-    run_ok(&["convert", s(&seq), "-o", s(&log), "--quiet"]);
+    let (seq, log) = converted(dir.path(), "synth", (30, 64, 2000), &[]);
     let report = run_python(
         &python,
         "check_converted.py",

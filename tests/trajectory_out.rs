@@ -59,18 +59,8 @@ fn assert_poses(got: &[Isometry], want: &[Isometry]) {
 fn the_trajectory_file_holds_every_mapped_scan_as_evo_reads_it() {
     let Some(python) = python() else { return };
     let dir = tempfile::tempdir().unwrap();
-    let seq = dir.path().join("seq");
-    synth(&seq, 12, 16, 400);
-    let log = dir.path().join("in.mcap");
-    run_ok(&[
-        "convert",
-        s(&seq),
-        "-o",
-        s(&log),
-        "-q",
-        "--start-time",
-        "2011-09-30T12:00:00Z",
-    ]);
+    let start_time = ["--start-time", "2011-09-30T12:00:00Z"];
+    let (seq, log) = converted(dir.path(), "in", (12, 16, 400), &start_time);
     let (true_poses, times) = truth(&seq);
     let start = 1_317_384_000.0; // 2011-09-30T12:00:00Z
 
@@ -121,10 +111,7 @@ fn the_trajectory_file_holds_every_mapped_scan_as_evo_reads_it() {
 #[test]
 fn a_trajectory_file_in_a_missing_folder_is_refused_before_any_work() {
     let dir = tempfile::tempdir().unwrap();
-    let seq = dir.path().join("seq");
-    synth(&seq, 2, 16, 100);
-    let log = dir.path().join("in.mcap");
-    run_ok(&["convert", s(&seq), "-o", s(&log), "-q"]);
+    let (_, log) = converted(dir.path(), "in", (2, 16, 100), &[]);
     let out = dir.path().join("out.mcap");
     let missing = dir.path().join("nope/poses.tum");
     let err = run_err(&[

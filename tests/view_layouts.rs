@@ -187,18 +187,8 @@ fn view_poses_every_cloud_of_a_log_longer_than_the_tf_history() {
 fn view_poses_every_cloud_of_a_converted_log_that_starts_at_a_real_date() {
     let Some(python) = python() else { return };
     let dir = tempfile::tempdir().unwrap();
-    let seq = dir.path().join("seq");
-    synth(&seq, 12, 16, 400);
-    let log = dir.path().join("dated.mcap");
-    run_ok(&[
-        "convert",
-        s(&seq),
-        "-o",
-        s(&log),
-        "--start-time",
-        "2011-09-30T12:00:00Z",
-        "-q",
-    ]);
+    let start_time = ["--start-time", "2011-09-30T12:00:00Z"];
+    let (_, log) = converted(dir.path(), "dated", (12, 16, 400), &start_time);
     let processed = dir.path().join("processed.mcap");
     run_ok(&["process", s(&log), "-o", s(&processed), "-q"]);
     let mapped = trajectory(&python, &processed);

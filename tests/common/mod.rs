@@ -68,6 +68,23 @@ pub fn synth(dir: &Path, scans: usize, beams: usize, steps: usize) {
     ]);
 }
 
+/// A synthetic sequence in `dir/seq` (see [`synth`]) converted to `dir/NAME.mcap` with
+/// `convert -q` and `args`; returns both.
+pub fn converted(
+    dir: &Path,
+    name: &str,
+    shape: (usize, usize, usize),
+    args: &[&str],
+) -> (PathBuf, PathBuf) {
+    let seq = dir.join("seq");
+    synth(&seq, shape.0, shape.1, shape.2);
+    let log = dir.join(format!("{name}.mcap"));
+    let mut all = vec!["convert", s(&seq), "-o", s(&log), "-q"];
+    all.extend(args);
+    run_ok(&all);
+    (seq, log)
+}
+
 /// Path as `&str`.
 pub fn s(path: &Path) -> &str {
     path.to_str().unwrap()
