@@ -27,6 +27,7 @@ pub mod kitti;
 pub mod math;
 pub mod mcap_io;
 pub mod names;
+pub mod odometry;
 pub mod output;
 pub mod png;
 pub mod pointcloud;

@@ -30,6 +30,11 @@ pub const GRID_MAP_TOPIC: &str = "/scanmap/grid/map";
 pub const TRAJECTORY_TOPIC: &str = "/scanmap/trajectory";
 /// The accumulated cloud, voxel-downsampled, `sensor_msgs/PointCloud2`.
 pub const MAP_POINTS_TOPIC: &str = "/scanmap/map_points";
+/// Each scan's pose and velocity from scan matching, `nav_msgs/Odometry`.
+pub const ODOMETRY_TOPIC: &str = "/scanmap/odometry";
+/// Scan matching's `world → sensor` transforms when the input has a `/tf` of its own,
+/// `tf2_msgs/TFMessage`.
+pub const SCANMAP_TF_TOPIC: &str = "/scanmap/tf";
 
 /// The grid of the last `n` scans combined, `nav_msgs/OccupancyGrid`.
 pub fn grid_window_topic(n: usize) -> String {

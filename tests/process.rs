@@ -425,7 +425,7 @@ fn clouds_without_a_pose_are_skipped_with_a_warning_and_all_failing_is_an_error(
     let log = dir.path().join("in.mcap");
     run(&["convert", s(&seq), "-o", s(&log), "-q"]);
     let out = dir.path().join("o.mcap");
-    let err = run_err(&["process", s(&log), "-o", s(&out)]);
+    let err = run_err(&["process", s(&log), "-o", s(&out), "--poses", "tf"]);
     assert!(err.contains("no pose for frame \"velodyne\""), "{err}");
     assert!(
         err.contains("every cloud on /kitti/velodyne_points failed"),

@@ -15,8 +15,9 @@ use indicatif::{ProgressBar, ProgressStyle};
 use scanmap::convert::{ConvertParams, ConvertSummary, convert};
 use scanmap::kitti::{Sequence, SequenceOptions};
 use scanmap::mcap_io::{Compression, WriterParams, log_info};
+use scanmap::odometry::OdometryParams;
 use scanmap::process::{
-    Event, MapperParams, Method, ProcessParams, ProcessSummary, process_observed,
+    Event, MapperParams, Method, PoseMode, ProcessParams, ProcessSummary, process_observed,
 };
 use scanmap::synth::{LidarParams, SynthParams, write_sequence};
 use scanmap::trajectory::TrajectoryFormat;
@@ -136,9 +137,25 @@ struct ProcessArgs {
     /// The PointCloud2 topic (default: the log's only one).
     #[arg(long)]
     cloud_topic: Option<String>,
-    /// The fixed frame (default: world, or the root of the TF tree).
+    /// The fixed frame (default: world, or the root of the TF tree; odom for poses from scan
+    /// matching alone).
     #[arg(long)]
     world_frame: Option<String>,
+    /// Where poses come from: auto (TF when it connects the clouds' frame to a world frame,
+    /// else scan matching), tf, odometry (scan matching alone), or tf-init (scan matching
+    /// guided by TF's motion).
+    #[arg(long, value_enum, default_value_t = PoseMode::Auto)]
+    poses: PoseMode,
+    /// Scan matching: the local map's voxel size in metres (scans are thinned to half of it
+    /// for the map and 1.5 times it for matching).
+    #[arg(long, default_value_t = OdometryParams::default().voxel)]
+    odometry_voxel: f64,
+    /// Scan matching: returns farther than this many metres are dropped.
+    #[arg(long, default_value_t = OdometryParams::default().max_range)]
+    max_range: f64,
+    /// Scan matching: returns closer than this many metres are dropped (the platform).
+    #[arg(long, default_value_t = OdometryParams::default().min_range)]
+    min_range: f64,
     /// Grid cell size in metres.
     #[arg(long, default_value_t = 0.2)]
     resolution: f64,
@@ -207,9 +224,23 @@ impl ProcessArgs {
                  to {MAX_WINDOW} scans; for longer spans use the map (/scanmap/grid/map)"
             );
         }
+        let max_range = positive("--max-range", self.max_range)?;
+        if !(self.min_range.is_finite() && self.min_range >= 0.0 && self.min_range < max_range) {
+            bail!(
+                "--min-range must be at least 0 and less than --max-range {max_range}, not {}",
+                self.min_range
+            );
+        }
         Ok(ProcessParams {
             cloud_topic: self.cloud_topic.clone(),
             world_frame: self.world_frame.clone(),
+            poses: self.poses,
+            odometry: OdometryParams {
+                voxel: positive("--odometry-voxel", self.odometry_voxel)?,
+                max_range,
+                min_range: self.min_range,
+                ..OdometryParams::default()
+            },
             mapper: MapperParams {
                 method: self.method,
                 resolution,
@@ -427,6 +458,8 @@ fn process_log(args: &ProcessArgs, job: &Job, bar: bool, label: &str) -> Result<
                 bar.set_position(done as u64);
             }
             Event::Warning(w) => bar.suspend(|| eprintln!("{label}warning: {w}")),
+            Event::Note(n) if !args.out.quiet => bar.suspend(|| eprintln!("{label}{n}")),
+            Event::Note(_) => {}
         },
         observer,
     )

@@ -15,19 +15,23 @@
 //! cloud's own thread (`voxel_worker`), which takes them in order whatever order they arrive
 //! in, so the output does not depend on timing.
 
+mod odometry_poses;
 mod outputs;
 mod passthrough;
 mod pictures;
 mod pipeline;
 mod poses;
 mod prepare;
+mod tf_poses;
 mod voxel_worker;
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 pub use crate::grid::mapper::{MapperParams, Method, Observation, ScanGrids};
-pub use poses::{MAX_TF_WAIT_NS, MAX_WAITING};
+pub use odometry_poses::ODOMETRY_FRAME;
+pub use poses::PoseMode;
+pub use tf_poses::{MAX_TF_WAIT_NS, MAX_WAITING};
 
 use crate::error::Result;
 use crate::grid::GridWindow;
@@ -35,6 +39,7 @@ use crate::input;
 use crate::math::Isometry;
 use crate::mcap_io::{LogReader, WriterParams};
 use crate::names::GridKind;
+use crate::odometry::OdometryParams;
 use crate::pointcloud::Point;
 use crate::tf::TfParams;
 use crate::trajectory::TrajectoryFormat;
@@ -45,8 +50,13 @@ use pipeline::Run;
 pub struct ProcessParams {
     /// The cloud topic; default the log's only PointCloud2 topic.
     pub cloud_topic: Option<String>,
-    /// The fixed frame; default `world`, or the root of the clouds' TF tree if there is none.
+    /// The fixed frame; default `world`, or the root of the clouds' TF tree if there is none;
+    /// with poses from scan matching alone, [`ODOMETRY_FRAME`].
     pub world_frame: Option<String>,
+    /// Where poses come from. Default [`PoseMode::Auto`].
+    pub poses: PoseMode,
+    /// Scan matching, when it poses the clouds.
+    pub odometry: OdometryParams,
     /// Grids.
     pub mapper: MapperParams,
     /// Publish the map and trajectory every this many scans (and after the last). Default 10.
@@ -85,6 +95,8 @@ impl Default for ProcessParams {
         ProcessParams {
             cloud_topic: None,
             world_frame: None,
+            poses: PoseMode::Auto,
+            odometry: OdometryParams::default(),
             mapper: MapperParams::default(),
             map_every: 10,
             voxel: 0.2,
@@ -99,6 +111,19 @@ impl Default for ProcessParams {
     }
 }
 
+/// What scan matching did in a run.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct OdometrySummary {
+    /// Scans whose fit was bad, posed by the prediction instead (each with a warning).
+    pub predicted: usize,
+    /// Scans with a direction the scene did not constrain (each with a warning).
+    pub degenerate: usize,
+    /// Seconds spent in scan matching.
+    pub seconds: f64,
+    /// Scans matched per second of it.
+    pub scans_per_s: f64,
+}
+
 /// What a run did.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct ProcessSummary {
@@ -110,6 +135,10 @@ pub struct ProcessSummary {
     pub cloud_topic: String,
     /// The fixed frame used.
     pub world_frame: String,
+    /// Where the poses came from: `tf` or `odometry` (`tf-init` for TF refined by it).
+    pub poses: PoseMode,
+    /// What scan matching did, when it posed the clouds.
+    pub odometry: Option<OdometrySummary>,
     /// Grid method.
     pub method: Method,
     /// Clouds on the cloud topic.
@@ -152,6 +181,8 @@ pub enum Event<'a> {
     },
     /// Something was skipped or replaced.
     Warning(&'a str),
+    /// A decision the user should know of: where poses come from.
+    Note(&'a str),
 }
 
 /// What a run shows as it goes, beside the log it writes: a viewer (`scanmap::viz`, with the

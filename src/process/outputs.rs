@@ -5,15 +5,54 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use super::Observer;
+use super::odometry_poses::Matched;
 use super::pictures::PictureDir;
 use crate::error::Result;
 use crate::grid::GridWindow;
 use crate::grid::mapper::ScanGrids;
+use crate::math::Isometry;
 use crate::mcap_io::LogWriter;
 use crate::names::{self, GridKind};
 use crate::png::TopView;
 use crate::pointcloud::{self, Point};
-use crate::ros2::{self, Header, OccupancyGrid, Path as PathMsg, PointCloud2, PoseStamped, Time};
+use crate::ros2::{
+    self, Header, OccupancyGrid, Odometry, Path as PathMsg, PointCloud2, PoseStamped,
+    PoseWithCovariance, TFMessage, Time, TransformStamped, Twist, TwistWithCovariance,
+};
+
+/// A 6×6 covariance with only `-1` first: unknown, as ROS messages mark it.
+const UNKNOWN: ros2::Covariance = {
+    let mut c = [0.0; 36];
+    c[0] = -1.0;
+    c
+};
+
+/// The Odometry message of a matched scan: its pose with the fit's covariance (unknown for a
+/// scan that kept its prediction), and its velocity since the last scan, in the sensor frame
+/// (covariance unknown).
+fn odometry_message(header: Header, frame: &str, pose: &Isometry, matched: &Matched) -> Odometry {
+    let (linear, angular) = matched.velocity.unwrap_or_default();
+    let vector = |v: [f64; 3]| ros2::Vector3 {
+        x: v[0],
+        y: v[1],
+        z: v[2],
+    };
+    Odometry {
+        header,
+        child_frame_id: frame.to_string(),
+        pose: PoseWithCovariance {
+            pose: pose.into(),
+            covariance: matched.estimate.covariance.unwrap_or(UNKNOWN),
+        },
+        twist: TwistWithCovariance {
+            twist: Twist {
+                linear: vector(linear),
+                angular: vector(angular),
+            },
+            covariance: UNKNOWN,
+        },
+    }
+}
 
 /// When a scan was: its index among the clouds, log time and stamp.
 #[derive(Debug, Clone, Copy)]
@@ -29,6 +68,8 @@ struct Channels {
     grids: BTreeMap<GridKind, u16>,
     trajectory: u16,
     map_points: u16,
+    /// Odometry and its TF, once a scan is posed by scan matching.
+    odometry: Option<(u16, u16)>,
 }
 
 /// The added topics of the log being written, and who else sees what goes on them.
@@ -40,6 +81,8 @@ pub(super) struct Outputs<'p> {
     pub observer: Option<&'p mut dyn Observer>,
     /// Messages added so far.
     pub added: u64,
+    /// Where scan matching's TF goes: `/tf`, unless the input has it.
+    tf_topic: &'static str,
 }
 
 impl<'p> Outputs<'p> {
@@ -68,6 +111,7 @@ impl<'p> Outputs<'p> {
             grids,
             trajectory: log.add_channel::<PathMsg>(names::TRAJECTORY_TOPIC)?,
             map_points: log.add_channel::<PointCloud2>(names::MAP_POINTS_TOPIC)?,
+            odometry: None,
         };
         let top_view = pictures.as_ref().map(|_| TopView::new(resolution));
         Ok(Outputs {
@@ -77,7 +121,54 @@ impl<'p> Outputs<'p> {
             top_view,
             observer,
             added: 0,
+            tf_topic: names::TF_TOPIC,
         })
+    }
+
+    /// Puts scan matching's TF on [`names::SCANMAP_TF_TOPIC`]: the input has `/tf` of its own.
+    pub fn keep_off_tf(&mut self) {
+        self.tf_topic = names::SCANMAP_TF_TOPIC;
+    }
+
+    /// Writes the Odometry message of a scan posed by scan matching, and its `world → frame`
+    /// transform.
+    pub fn odometry(
+        &mut self,
+        at: &ScanTime,
+        world: &str,
+        frame: &str,
+        matched: &Matched,
+    ) -> Result<()> {
+        let (odometry, tf) = match self.channels.odometry {
+            Some(ids) => ids,
+            None => {
+                let ids = (
+                    self.log.add_channel::<Odometry>(names::ODOMETRY_TOPIC)?,
+                    self.log.add_channel::<TFMessage>(self.tf_topic)?,
+                );
+                self.channels.odometry = Some(ids);
+                ids
+            }
+        };
+        let header = Header {
+            stamp: at.stamp,
+            frame_id: world.to_string(),
+        };
+        let pose = &matched.estimate.pose;
+        let message = odometry_message(header.clone(), frame, pose, matched);
+        self.log
+            .write(odometry, at.log_time, &ros2::cdr::encode(&message)?)?;
+        let transform = TFMessage {
+            transforms: vec![TransformStamped {
+                header,
+                child_frame_id: frame.to_string(),
+                transform: pose.into(),
+            }],
+        };
+        self.log
+            .write(tf, at.log_time, &ros2::cdr::encode(&transform)?)?;
+        self.added += 2;
+        Ok(())
     }
 
     /// Writes a grid message (and its picture) at the time of scan `at`.

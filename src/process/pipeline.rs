@@ -8,18 +8,21 @@ use std::path::{Path, PathBuf};
 use std::sync::mpsc::{Receiver, sync_channel};
 use std::time::Instant;
 
+use super::odometry_poses::Matched;
 use super::outputs::{Outputs, ScanTime};
 use super::passthrough::Passthrough;
 use super::pictures::PictureDir;
-use super::poses::{PoseSource, Waiting};
+use super::poses::{PoseSource, Posed};
 use super::prepare::{Buffers, IN_FLIGHT, Pending, Prepared, ToVoxels, prepare};
+use super::tf_poses::Waiting;
 use super::voxel_worker::{VoxelParams, VoxelWorker};
-use super::{Event, Observer, ProcessParams, ProcessSummary};
+use super::{Event, Observer, OdometrySummary, ProcessParams, ProcessSummary};
 use crate::error::{Error, Result};
 use crate::grid::mapper::Mapper;
 use crate::input;
 use crate::math::Isometry;
 use crate::mcap_io::{InputMessage, LogEvent, LogReader, LogWriter};
+use crate::names;
 use crate::output::{AtomicFile, Writeback};
 use crate::ros2::{Header, PoseStamped};
 use crate::trajectory;
@@ -31,6 +34,8 @@ struct InFlight {
     world_from_sensor: Isometry,
     /// For the first scan, the frames fixed below the sensor, for the observer.
     fixed: Option<(String, Vec<(String, Isometry)>)>,
+    /// The cloud's frame and, when scan matching posed it, what its Odometry message needs.
+    matched: Option<(String, Matched)>,
     prepared: Receiver<Prepared>,
 }
 
@@ -99,7 +104,15 @@ impl<'p> Run<'p> {
         });
         let passthrough = Passthrough::new(reader, &mut log, &mut warnings)?;
         let resolution = params.mapper.resolution;
-        let out = Outputs::new(log, &params.mapper.windows, pictures, resolution, observer)?;
+        let mut out = Outputs::new(log, &params.mapper.windows, pictures, resolution, observer)?;
+        let summary = reader.summary();
+        if summary
+            .channels
+            .values()
+            .any(|c| c.topic == names::TF_TOPIC)
+        {
+            out.keep_off_tf();
+        }
         for w in &warnings {
             events(Event::Warning(w));
         }
@@ -109,10 +122,12 @@ impl<'p> Run<'p> {
             cloud_topic,
             passthrough,
             out,
-            poses: PoseSource::tf(
+            poses: PoseSource::new(
+                params.poses,
                 params.tf.clone(),
                 params.world_frame.clone(),
                 params.tf_wait_ns,
+                params.odometry.clone(),
             ),
             pending: VecDeque::new(),
             in_flight: VecDeque::new(),
@@ -228,6 +243,9 @@ impl<'p> Run<'p> {
                 return Ok(());
             }
             let cloud = self.pending.pop_front().expect("front exists");
+            if let Some(decided) = self.poses.decide(&cloud.frame, cloud.stamp.to_nanos()) {
+                events(Event::Note(&decided));
+            }
             self.map_cloud(cloud, events)?;
         }
         Ok(())
@@ -241,8 +259,11 @@ impl<'p> Run<'p> {
             self.warn(warning, events);
         }
         let stamp_ns = cloud.stamp.to_nanos();
-        let world_from_sensor = match self.poses.pose(&world, &cloud.frame, stamp_ns) {
-            Ok(pose) => pose,
+        let (world_from_sensor, matched) = match self.poses.pose(&world, &cloud) {
+            Ok(Posed {
+                world_from_sensor,
+                matched,
+            }) => (world_from_sensor, matched),
             Err(e) => {
                 self.counts.unposed += 1;
                 let message = format!(
@@ -255,11 +276,15 @@ impl<'p> Run<'p> {
                 return self.fault(message, events);
             }
         };
+        if let Some(warning) = matched.as_ref().and_then(|m| m.warning.clone()) {
+            self.warn(format!("{}: {warning}", self.cloud_topic), events);
+        }
         let at = ScanTime {
             index: cloud.index,
             log_time: cloud.log_time,
             stamp: cloud.stamp,
         };
+        let matched = matched.map(|m| (cloud.frame.clone(), m));
         let first = self.counts.scans + self.in_flight.len() == 0;
         let fixed = (first && self.out.observer.is_some())
             .then(|| (cloud.frame.clone(), self.poses.fixed_below(&cloud.frame)));
@@ -289,6 +314,7 @@ impl<'p> Run<'p> {
             world,
             world_from_sensor,
             fixed,
+            matched,
             prepared,
         });
         while self.in_flight.len() > IN_FLIGHT {
@@ -333,6 +359,9 @@ impl<'p> Run<'p> {
             },
             pose: (&scan.world_from_sensor).into(),
         });
+        if let Some((frame, matched)) = &scan.matched {
+            self.out.odometry(&scan.at, &scan.world, frame, matched)?;
+        }
         let (registered, crc) = (prepared.registered?, prepared.registered_crc);
         self.out
             .scan(&scan.at, &scan.world, registered, crc, grids)?;
@@ -423,6 +452,16 @@ impl<'p> Run<'p> {
             output: output.into(),
             cloud_topic: self.cloud_topic,
             world_frame: world,
+            poses: self.poses.mode(),
+            odometry: self
+                .poses
+                .odometry_counts()
+                .map(|(predicted, degenerate, secs)| OdometrySummary {
+                    predicted,
+                    degenerate,
+                    seconds: secs,
+                    scans_per_s: c.scans as f64 / secs.max(1e-9),
+                }),
             method: self.params.mapper.method,
             clouds: c.clouds,
             scans: c.scans,

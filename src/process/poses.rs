@@ -1,68 +1,133 @@
-//! Where each cloud's pose comes from. TF is the only source so far: the transforms of `/tf`
-//! and `/tf_static`, looked up at the cloud's stamp. A source says when a waiting cloud can be
-//! posed, poses it, and decides the world frame at the first cloud it poses.
+//! Where each cloud's pose comes from (`--poses`): TF in the log, scan matching, or TF refined
+//! by scan matching; `auto` picks TF or scan matching at the first cloud. A source says when a
+//! waiting cloud can be posed, poses it, and decides the world frame at the first cloud.
 
-use crate::input::{self, WorldFrame};
+use super::odometry_poses::{Matched, OdometryPoses};
+use super::prepare::Pending;
+use super::tf_poses::{TfPoses, Waiting};
 use crate::math::Isometry;
 use crate::mcap_io::InputMessage;
-use crate::names::WORLD_FRAME;
-use crate::tf::{LookupError, TfBuffer, TfParams};
-
-/// The longest a cloud waits for slow TF, in ns of log time.
-pub const MAX_TF_WAIT_NS: u64 = 10_000_000_000;
-
-/// The most clouds that wait for TF at once: they hold their points.
-pub const MAX_WAITING: usize = 32;
-
-/// A cloud waiting for its pose: what a source needs to know of it.
-#[derive(Debug, Clone, Copy)]
-pub(super) struct Waiting<'a> {
-    pub frame: &'a str,
-    pub stamp_ns: u64,
-    pub log_time: u64,
-}
+use crate::odometry::OdometryParams;
+use crate::tf::TfParams;
 
 /// Where poses come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PoseMode {
+    /// TF when it connects the clouds' frame to a world frame at the first cloud, else
+    /// odometry.
+    #[default]
+    Auto,
+    /// TF in the log.
+    Tf,
+    /// Scan matching alone; TF is not used for posing.
+    Odometry,
+    /// Scan matching, starting from TF's pose and guided by TF's motion between scans.
+    TfInit,
+}
+
+/// A cloud's pose, and with odometry what its Odometry message needs.
+pub(super) struct Posed {
+    pub world_from_sensor: Isometry,
+    pub matched: Option<Matched>,
+}
+
+/// Why a cloud got no pose.
+pub(super) enum Unposed {
+    /// TF has no transform for it.
+    Tf(crate::tf::LookupError),
+    /// Scan matching skipped it.
+    Odometry(crate::odometry::Skipped),
+}
+
+impl std::fmt::Display for Unposed {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Unposed::Tf(e) => e.fmt(f),
+            Unposed::Odometry(e) => e.fmt(f),
+        }
+    }
+}
+
+/// Where poses come from, as the run goes.
 pub(super) enum PoseSource {
     /// TF in the log.
     Tf(TfPoses),
-}
-
-/// Poses from the log's TF.
-pub(super) struct TfPoses {
-    tf: TfBuffer,
-    /// `--world-frame`, if given.
-    asked: Option<String>,
-    /// Decided at the first cloud posed.
-    world: Option<WorldFrame>,
-    /// How long a cloud waits for TF to cover its stamp, at the least.
-    wait_ns: u64,
+    /// Scan matching (with TF's guesses, for tf-init).
+    Odometry(Box<OdometryPoses>),
+    /// TF until the first cloud is ready, then [`PoseSource::Tf`] or [`PoseSource::Odometry`].
+    Auto(TfPoses, OdometryParams, Option<String>),
 }
 
 impl PoseSource {
-    /// Poses from TF, in `asked` (else the frame [`input::world_frame`] decides).
-    pub fn tf(params: TfParams, asked: Option<String>, wait_ns: u64) -> Self {
-        PoseSource::Tf(TfPoses {
-            tf: TfBuffer::new(params),
-            asked,
-            world: None,
-            wait_ns,
-        })
+    /// The source of `mode`, in `asked` (the world frame), with TF of `tf` waiting `wait_ns`.
+    pub fn new(
+        mode: PoseMode,
+        tf: TfParams,
+        asked: Option<String>,
+        wait_ns: u64,
+        odometry: OdometryParams,
+    ) -> Self {
+        let tf_poses = || TfPoses::new(tf.clone(), asked.clone(), wait_ns);
+        match mode {
+            PoseMode::Tf => PoseSource::Tf(tf_poses()),
+            PoseMode::Odometry => {
+                PoseSource::Odometry(Box::new(OdometryPoses::new(odometry, asked, None)))
+            }
+            PoseMode::TfInit => PoseSource::Odometry(Box::new(OdometryPoses::new(
+                odometry,
+                None,
+                Some(tf_poses()),
+            ))),
+            PoseMode::Auto => PoseSource::Auto(tf_poses(), odometry, asked),
+        }
+    }
+
+    fn tf(&self) -> Option<&TfPoses> {
+        match self {
+            PoseSource::Tf(s) | PoseSource::Auto(s, ..) => Some(s),
+            PoseSource::Odometry(o) => o.tf.as_ref(),
+        }
     }
 
     /// Takes in what the source learns from a message that is no cloud: `None` if it has
     /// nothing to learn from it, else what was wrong with it.
     pub fn take(&mut self, message: &InputMessage<'_>) -> Option<Vec<String>> {
         match self {
-            PoseSource::Tf(s) => input::take_tf(&mut s.tf, message),
+            PoseSource::Tf(s) | PoseSource::Auto(s, ..) => s.take(message),
+            PoseSource::Odometry(o) => o.tf.as_mut().and_then(|s| s.take(message)),
         }
     }
 
     /// Whether `cloud` can be posed now (or has waited long enough) at log time `now`, with
     /// `waiting` clouds waiting.
     pub fn ready(&self, cloud: Waiting<'_>, now: u64, waiting: usize) -> bool {
-        match self {
-            PoseSource::Tf(s) => s.ready(cloud, now, waiting),
+        self.tf().is_none_or(|s| s.ready(cloud, now, waiting))
+    }
+
+    /// With `auto`, decides between TF and odometry at the first cloud, `frame` at `stamp_ns`:
+    /// which, and why, for the user.
+    pub fn decide(&mut self, frame: &str, stamp_ns: u64) -> Option<String> {
+        let PoseSource::Auto(tf, ..) = self else {
+            return None;
+        };
+        let connected = tf.connects(frame, stamp_ns);
+        let PoseSource::Auto(tf, odometry, asked) = std::mem::replace(
+            self,
+            PoseSource::Tf(TfPoses::new(TfParams::default(), None, 0)),
+        ) else {
+            unreachable!("matched above");
+        };
+        if connected {
+            *self = PoseSource::Tf(tf);
+            Some(format!(
+                "poses from TF: it connects frame {frame:?} to a world frame"
+            ))
+        } else {
+            *self = PoseSource::Odometry(Box::new(OdometryPoses::new(odometry, asked, None)));
+            Some(format!(
+                "poses from scan matching: no TF connects frame {frame:?} to a world frame"
+            ))
         }
     }
 
@@ -70,72 +135,68 @@ impl PoseSource {
     /// root of TF's tree.
     pub fn world(&mut self, sensor_frame: &str) -> (String, Option<String>) {
         match self {
-            PoseSource::Tf(s) => match &s.world {
-                Some(world) => (world.name().to_string(), None),
-                None => {
-                    let world = input::world_frame(s.asked.as_deref(), &s.tf, sensor_frame);
-                    let warning = world.warning();
-                    let name = world.name().to_string();
-                    s.world = Some(world);
-                    (name, warning)
+            PoseSource::Tf(s) | PoseSource::Auto(s, ..) => s.world(sensor_frame),
+            PoseSource::Odometry(o) => match &mut o.tf {
+                Some(s) => {
+                    let decided = s.world(sensor_frame);
+                    o.world = decided.0.clone();
+                    decided
                 }
+                None => (o.world.clone(), None),
             },
         }
     }
 
-    /// The world frame decided so far (`world` if none yet).
+    /// The world frame decided so far.
     pub fn world_name(&self) -> &str {
         match self {
-            PoseSource::Tf(s) => s.world.as_ref().map_or(WORLD_FRAME, |w| w.name()),
+            PoseSource::Tf(s) | PoseSource::Auto(s, ..) => s.world_name(),
+            PoseSource::Odometry(o) => &o.world,
         }
     }
 
-    /// `world_from_sensor` for a cloud in `frame` at `stamp_ns`.
-    pub fn pose(&self, world: &str, frame: &str, stamp_ns: u64) -> Result<Isometry, LookupError> {
+    /// `world_from_sensor` for `cloud`.
+    pub fn pose(&mut self, world: &str, cloud: &Pending) -> Result<Posed, Unposed> {
         match self {
-            PoseSource::Tf(s) => s.tf.lookup(world, frame, stamp_ns),
+            PoseSource::Tf(s) | PoseSource::Auto(s, ..) => s
+                .pose(world, &cloud.frame, cloud.stamp.to_nanos())
+                .map(|world_from_sensor| Posed {
+                    world_from_sensor,
+                    matched: None,
+                })
+                .map_err(Unposed::Tf),
+            PoseSource::Odometry(o) => {
+                let matched = o.pose(cloud).map_err(Unposed::Odometry)?;
+                Ok(Posed {
+                    world_from_sensor: matched.estimate.pose,
+                    matched: Some(matched),
+                })
+            }
         }
     }
 
     /// The frames fixed below `frame`, as `(child, frame_from_child)`.
     pub fn fixed_below(&self, frame: &str) -> Vec<(String, Isometry)> {
+        self.tf()
+            .map_or_else(Vec::new, |s| s.tf.static_children(frame))
+    }
+
+    /// The mode in use: `auto` only before the first cloud.
+    pub fn mode(&self) -> PoseMode {
         match self {
-            PoseSource::Tf(s) => s.tf.static_children(frame),
-        }
-    }
-}
-
-impl TfPoses {
-    /// The world frame a waiting cloud can be posed in before one is decided: the one asked
-    /// for, or `world` once TF has it (never a fallback root: TF may still bring `world`).
-    fn candidate(&self, frame: &str) -> Option<String> {
-        match &self.world {
-            Some(world) => Some(world.name().to_string()),
-            None => match input::world_frame(self.asked.as_deref(), &self.tf, frame) {
-                WorldFrame::Root(_) => None,
-                WorldFrame::World if !self.tf.has_frame(WORLD_FRAME) => None,
-                world => Some(world.name().to_string()),
-            },
+            PoseSource::Tf(_) => PoseMode::Tf,
+            PoseSource::Odometry(o) if o.tf.is_some() => PoseMode::TfInit,
+            PoseSource::Odometry(_) => PoseMode::Odometry,
+            PoseSource::Auto(..) => PoseMode::Auto,
         }
     }
 
-    /// A cloud waits until TF reaches from its frame to the world frame and past its stamp, or
-    /// until the log is `wait_ns` past it: twice the interval between the last two samples on
-    /// its way for slow TF, or before a second sample up to [`MAX_TF_WAIT_NS`]; and no more
-    /// than [`MAX_WAITING`] clouds wait.
-    fn ready(&self, cloud: Waiting<'_>, now: u64, waiting: usize) -> bool {
-        let world = self.candidate(cloud.frame);
-        let wait = world.as_deref().map_or(self.wait_ns, |w| {
-            let slow = self
-                .tf
-                .sample_interval(cloud.frame, w)
-                .map_or(MAX_TF_WAIT_NS, |interval| interval.saturating_mul(2));
-            self.wait_ns.max(slow.min(MAX_TF_WAIT_NS))
-        });
-        let forced = waiting > MAX_WAITING || now > cloud.log_time.saturating_add(wait);
-        forced
-            || world.is_some_and(|w| {
-                w == cloud.frame || self.tf.covers(cloud.frame, &w, cloud.stamp_ns)
-            })
+    /// With odometry: scans that kept their prediction, scans with an unconstrained
+    /// direction, and the seconds spent matching.
+    pub fn odometry_counts(&self) -> Option<(usize, usize, f64)> {
+        match self {
+            PoseSource::Odometry(o) => Some((o.predicted, o.degenerate, o.seconds)),
+            _ => None,
+        }
     }
 }

@@ -187,6 +187,41 @@ pub struct Path {
     pub poses: Vec<PoseStamped>,
 }
 
+/// A row-major 6×6 covariance, `float64[36]`: x, y, z, then rotations about X, Y, Z.
+pub type Covariance = [f64; 36];
+
+/// `geometry_msgs/PoseWithCovariance`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PoseWithCovariance {
+    pub pose: Pose,
+    #[serde(with = "float64_36")]
+    pub covariance: Covariance,
+}
+
+/// `geometry_msgs/Twist`: linear velocity (m/s) and angular velocity (rad/s).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Twist {
+    pub linear: Vector3,
+    pub angular: Vector3,
+}
+
+/// `geometry_msgs/TwistWithCovariance`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TwistWithCovariance {
+    pub twist: Twist,
+    #[serde(with = "float64_36")]
+    pub covariance: Covariance,
+}
+
+/// `nav_msgs/Odometry`: the pose in `header.frame_id`, the twist in `child_frame_id`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Odometry {
+    pub header: Header,
+    pub child_frame_id: String,
+    pub pose: PoseWithCovariance,
+    pub twist: TwistWithCovariance,
+}
+
 /// A ROS 2 message type scanmap can put in MCAP: its name and its full schema text.
 pub trait RosMessage {
     /// The ROS 2 type name, `pkg/msg/Type`.
@@ -207,6 +242,45 @@ impl RosMessage for OccupancyGrid {
 }
 impl RosMessage for Path {
     const TYPE_NAME: &'static str = "nav_msgs/msg/Path";
+}
+impl RosMessage for Odometry {
+    const TYPE_NAME: &'static str = "nav_msgs/msg/Odometry";
+}
+
+/// `float64[36]`: 36 values and no length, as CDR lays out fixed arrays (serde's arrays stop
+/// at 32).
+mod float64_36 {
+    use serde::de::{Error, SeqAccess, Visitor};
+    use serde::ser::SerializeTuple;
+    use serde::{Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(values: &[f64; 36], s: S) -> Result<S::Ok, S::Error> {
+        let mut t = s.serialize_tuple(36)?;
+        for v in values {
+            t.serialize_element(v)?;
+        }
+        t.end()
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<[f64; 36], D::Error> {
+        struct Values;
+        impl<'de> Visitor<'de> for Values {
+            type Value = [f64; 36];
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("36 float64 values")
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<[f64; 36], A::Error> {
+                let mut out = [0.0; 36];
+                for (i, v) in out.iter_mut().enumerate() {
+                    *v = seq
+                        .next_element()?
+                        .ok_or_else(|| A::Error::invalid_length(i, &self))?;
+                }
+                Ok(out)
+            }
+        }
+        d.deserialize_tuple(36, Values)
+    }
 }
 
 /// `int8[]` as one length-prefixed byte run, instead of serde's element-by-element sequence.

@@ -26,6 +26,10 @@ const MSG_TEXTS: &[(&str, &str)] = &[
         include_str!("msg/geometry_msgs/msg/PoseStamped.msg"),
     ),
     (
+        "geometry_msgs/PoseWithCovariance",
+        include_str!("msg/geometry_msgs/msg/PoseWithCovariance.msg"),
+    ),
+    (
         "geometry_msgs/Quaternion",
         include_str!("msg/geometry_msgs/msg/Quaternion.msg"),
     ),
@@ -38,6 +42,14 @@ const MSG_TEXTS: &[(&str, &str)] = &[
         include_str!("msg/geometry_msgs/msg/TransformStamped.msg"),
     ),
     (
+        "geometry_msgs/Twist",
+        include_str!("msg/geometry_msgs/msg/Twist.msg"),
+    ),
+    (
+        "geometry_msgs/TwistWithCovariance",
+        include_str!("msg/geometry_msgs/msg/TwistWithCovariance.msg"),
+    ),
+    (
         "geometry_msgs/Vector3",
         include_str!("msg/geometry_msgs/msg/Vector3.msg"),
     ),
@@ -48,6 +60,10 @@ const MSG_TEXTS: &[(&str, &str)] = &[
     (
         "nav_msgs/OccupancyGrid",
         include_str!("msg/nav_msgs/msg/OccupancyGrid.msg"),
+    ),
+    (
+        "nav_msgs/Odometry",
+        include_str!("msg/nav_msgs/msg/Odometry.msg"),
     ),
     ("nav_msgs/Path", include_str!("msg/nav_msgs/msg/Path.msg")),
     (

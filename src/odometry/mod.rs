@@ -1,0 +1,427 @@
+//! LiDAR odometry: each scan's pose from matching it against a local map of the scans before
+//! it, so that a log of bare scans can be mapped. The design follows the KISS-ICP paper
+//! (Vizzo et al., RA-L 2023); the code is this project's own.
+//!
+//! A scan goes through, in order:
+//! 1. the range filter ([`OdometryParams::min_range`], [`OdometryParams::max_range`]);
+//! 2. deskewing, when its points carry their capture times ([`deskew`]);
+//! 3. two voxel downsamplings ([`downsample`]): a finer set for the map, a coarser one to match;
+//! 4. the prediction: the last motion, scaled to the time since the last scan ([`motion`]);
+//! 5. ICP against the local map ([`icp`]), with the threshold adapted to how far predictions
+//!    were off;
+//! 6. a check of the fit. A bad one is retried from turned guesses; if none is good, the scan
+//!    keeps its prediction. Directions the scene does not constrain ([`degeneracy`]) keep the
+//!    prediction too;
+//! 7. the local map takes the scan in ([`local_map`]) and forgets what is out of range.
+
+pub mod degeneracy;
+pub mod deskew;
+pub mod downsample;
+pub mod icp;
+pub mod local_map;
+pub mod motion;
+
+use std::collections::VecDeque;
+
+use crate::math::{Isometry, UnitQuaternion, Vector3};
+use crate::pointcloud::Point;
+use icp::{Fit, IcpLimits};
+use local_map::LocalMap;
+use motion::AdaptiveThreshold;
+
+/// How scans are matched. The defaults suit car-mounted 32- to 128-beam LiDARs and hand-held
+/// ones alike; indoors, a smaller [`voxel`](Self::voxel) and [`max_range`](Self::max_range)
+/// help.
+#[derive(Debug, Clone)]
+pub struct OdometryParams {
+    /// The local map's voxel size in metres. Scans are thinned to the first point per half a
+    /// voxel for the map, and per 1.5 voxels for matching. Default 1.0.
+    pub voxel: f64,
+    /// Returns farther than this many metres from the sensor are dropped, and the local map
+    /// keeps only voxels this close to the sensor. Default 100.
+    pub max_range: f64,
+    /// Returns closer than this many metres are dropped: the platform and its operator.
+    /// Default 0.5.
+    pub min_range: f64,
+    /// Points a map voxel holds at most; a point closer than `voxel / √max_points_per_voxel`
+    /// to one it holds is not added. Default 20.
+    pub max_points_per_voxel: usize,
+    /// The threshold scale σ, in metres, until a scan has moved: correspondences are accepted
+    /// within 3σ and the robust kernel's scale is σ/3. Default 2.0.
+    pub initial_threshold: f64,
+    /// Scans that moved less than this many metres leave σ as it is. Default 0.1.
+    pub min_motion: f64,
+    /// ICP iterations at most. Default 500.
+    pub max_iterations: usize,
+    /// ICP stops once a step's twist is shorter than this. Default 1e-4.
+    pub convergence: f64,
+    /// A fit is bad when fewer than this share of the matched points found a correspondence.
+    /// Default 0.3.
+    pub min_matched_share: f64,
+    /// A fit is bad when its residual exceeds this many times the median of the last 20 good
+    /// fits'. Default 3.
+    pub max_residual_ratio: f64,
+    /// A scan with fewer points to match than this, after filtering and thinning, is
+    /// skipped. Default 30.
+    pub min_points: usize,
+    /// Turns (yaw, in degrees) tried beside the prediction when its fit is bad. Default ±15°
+    /// to ±90° in steps of 15°.
+    pub turn_guesses_deg: Vec<f64>,
+    /// A direction that fewer than this share of the surfaces under a scan face is not
+    /// constrained by it: the estimate keeps the prediction along it. Default 0.01.
+    pub degenerate_share: f64,
+    /// Whether points are deskewed when the cloud carries per-point times. Default true.
+    pub deskew: bool,
+}
+
+impl Default for OdometryParams {
+    fn default() -> Self {
+        OdometryParams {
+            voxel: 1.0,
+            max_range: 100.0,
+            min_range: 0.5,
+            max_points_per_voxel: 20,
+            initial_threshold: 2.0,
+            min_motion: 0.1,
+            max_iterations: 500,
+            convergence: 1e-4,
+            min_matched_share: 0.3,
+            max_residual_ratio: 3.0,
+            min_points: 30,
+            turn_guesses_deg: [15.0, 30.0, 45.0, 60.0, 75.0, 90.0]
+                .iter()
+                .flat_map(|d| [*d, -*d])
+                .collect(),
+            degenerate_share: 0.01,
+            deskew: true,
+        }
+    }
+}
+
+/// Why a fit was judged bad.
+#[derive(Debug, Clone, PartialEq)]
+pub enum BadFit {
+    /// Too few points found a correspondence.
+    FewMatches {
+        /// Points matched.
+        matched: usize,
+        /// Points tried.
+        of: usize,
+    },
+    /// ICP did not converge.
+    NoConvergence {
+        /// Iterations run.
+        iterations: usize,
+    },
+    /// The residual is far above the recent ones.
+    Residual {
+        /// This fit's RMS residual, metres.
+        rms: f64,
+        /// The recent fits' median, metres.
+        usual: f64,
+    },
+}
+
+impl std::fmt::Display for BadFit {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            BadFit::FewMatches { matched, of } => {
+                write!(f, "only {matched} of {of} points matched the map")
+            }
+            BadFit::NoConvergence { iterations } => {
+                write!(f, "no convergence in {iterations} iterations")
+            }
+            BadFit::Residual { rms, usual } => {
+                write!(f, "residual {:.3} m against the usual {:.3} m", rms, usual)
+            }
+        }
+    }
+}
+
+/// How a scan's pose was found.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Status {
+    /// The first scan: it starts the map at the given pose.
+    First,
+    /// Matched from the prediction.
+    Matched,
+    /// The prediction's fit was bad; a guess turned by this many degrees fitted.
+    Turned(f64),
+    /// No fit was good: the pose is the prediction.
+    Predicted(BadFit),
+}
+
+/// A scan's estimate.
+#[derive(Debug, Clone)]
+pub struct Estimate {
+    /// `world_from_sensor` at the scan's stamp.
+    pub pose: Isometry,
+    /// How it was found.
+    pub status: Status,
+    /// Unit directions along which the scene did not constrain the fit, and the prediction
+    /// was kept.
+    pub degenerate: Vec<Vector3<f64>>,
+    /// Points matched against the map, after filtering and thinning.
+    pub source_points: usize,
+    /// The fit's RMS residual in metres (0 for the first scan and predictions).
+    pub rms: f64,
+    /// ICP iterations run for the scan, every guess tried counted.
+    pub iterations: usize,
+    /// The correspondence threshold used, metres.
+    pub threshold: f64,
+    /// The fit's covariance, row-major, x y z then rotations about X Y Z (the ROS order), in
+    /// the world frame; `None` for the first scan and predictions.
+    pub covariance: Option<[f64; 36]>,
+}
+
+/// Why a scan was not used.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Skipped {
+    /// Too few points after filtering and thinning.
+    TooFewPoints {
+        /// Points left.
+        kept: usize,
+        /// Points needed.
+        needed: usize,
+    },
+}
+
+impl std::fmt::Display for Skipped {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Skipped::TooFewPoints { kept, needed } => write!(
+                f,
+                "{kept} points left after the range filter and thinning, fewer than {needed}"
+            ),
+        }
+    }
+}
+
+/// The fits the residual check compares against.
+const RECENT: usize = 20;
+
+/// The odometry's state: the local map, the last pose and motion, and the threshold.
+#[derive(Debug, Clone)]
+pub struct Odometry {
+    params: OdometryParams,
+    map: LocalMap,
+    threshold: AdaptiveThreshold,
+    /// The last scan's stamp (ns) and pose.
+    last: Option<(u64, Isometry)>,
+    /// The motion from the scan before the last to the last, and the seconds it took.
+    motion: Option<(Isometry, f64)>,
+    recent_rms: VecDeque<f64>,
+}
+
+impl Odometry {
+    /// A fresh odometry.
+    pub fn new(params: OdometryParams) -> Self {
+        Odometry {
+            map: LocalMap::new(params.voxel, params.max_points_per_voxel),
+            threshold: AdaptiveThreshold::new(
+                params.initial_threshold,
+                params.min_motion,
+                params.max_range,
+            ),
+            params,
+            last: None,
+            motion: None,
+            recent_rms: VecDeque::with_capacity(RECENT),
+        }
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &OdometryParams {
+        &self.params
+    }
+
+    /// The velocity of the last motion as a motion per second, for deskewing.
+    pub fn velocity(&self) -> Option<(Isometry, f64)> {
+        self.motion
+    }
+
+    /// Poses one scan of sensor-frame `points` taken at `stamp_ns`, and adds it to the map.
+    ///
+    /// `guess`, when given, is the motion since the last scan another source (TF) measured:
+    /// it replaces the constant-velocity prediction. The first scan is posed at `start`.
+    pub fn register(
+        &mut self,
+        points: &[Point],
+        stamp_ns: u64,
+        start: &Isometry,
+        guess: Option<&Isometry>,
+    ) -> Result<Estimate, Skipped> {
+        let p = &self.params;
+        let (min2, max2) = (p.min_range * p.min_range, p.max_range * p.max_range);
+        let kept: Vec<Vector3<f64>> = points
+            .iter()
+            .map(|q| Vector3::new(q[0] as f64, q[1] as f64, q[2] as f64))
+            .filter(|q| {
+                let r2 = q.norm_squared();
+                r2.is_finite() && r2 >= min2 && r2 <= max2
+            })
+            .collect();
+        let frame = downsample::first_per_voxel(&kept, 0.5 * p.voxel);
+        let source = downsample::first_per_voxel(&frame, 1.5 * p.voxel);
+        if source.len() < p.min_points {
+            return Err(Skipped::TooFewPoints {
+                kept: source.len(),
+                needed: p.min_points,
+            });
+        }
+        let Some((last_stamp, last_pose)) = self.last else {
+            let estimate = Estimate {
+                pose: *start,
+                status: Status::First,
+                degenerate: Vec::new(),
+                source_points: source.len(),
+                rms: 0.0,
+                iterations: 0,
+                threshold: 3.0 * self.threshold.sigma(),
+                covariance: None,
+            };
+            self.take(stamp_ns, *start, &frame);
+            return Ok(estimate);
+        };
+        let dt = stamp_ns.saturating_sub(last_stamp) as f64 * 1e-9;
+        let delta = match (guess, self.motion) {
+            (Some(guess), _) => *guess,
+            (None, Some((motion, motion_dt))) => motion::scaled(&motion, motion_dt, dt),
+            (None, None) => Isometry::identity(),
+        };
+        let prediction = last_pose * delta;
+        let sigma = self.threshold.sigma();
+        let limits = IcpLimits {
+            threshold: 3.0 * sigma,
+            kernel: sigma / 3.0,
+            max_iterations: p.max_iterations,
+            convergence: p.convergence,
+        };
+        let fit = icp::align(&source, &self.map, &prediction, &limits);
+        let mut iterations = fit.iterations;
+        let (fit, status) = match self.judge(&fit, source.len()) {
+            None => (Some(fit), Status::Matched),
+            Some(bad) => match self.turned(&source, &last_pose, &delta, &limits, &mut iterations) {
+                Some((degrees, turned)) => (Some(turned), Status::Turned(degrees)),
+                None => (None, Status::Predicted(bad)),
+            },
+        };
+        let mut pose = fit.as_ref().map_or(prediction, |f| f.pose);
+        let rms = fit.as_ref().map_or(0.0, |f| f.rms);
+        let covariance = fit
+            .and_then(|f| f.covariance)
+            .map(|c| std::array::from_fn(|i| c[(i / 6, i % 6)]));
+        let mut degenerate = Vec::new();
+        if !matches!(status, Status::Predicted(_)) {
+            let world: Vec<_> = source
+                .iter()
+                .map(|q| pose * nalgebra::Point3::from(*q))
+                .collect();
+            let world: Vec<_> = world.iter().map(|q| q.coords).collect();
+            if let Some(facing) = degeneracy::facing(&self.map, &world) {
+                degenerate = degeneracy::free_axes(&facing, p.degenerate_share);
+                for axis in &degenerate {
+                    let off = pose.translation.vector - prediction.translation.vector;
+                    pose.translation.vector -= axis * axis.dot(&off);
+                }
+            }
+            self.recent_rms.push_back(rms);
+            if self.recent_rms.len() > RECENT {
+                self.recent_rms.pop_front();
+            }
+        }
+        let moved = last_pose.inverse() * pose;
+        self.threshold.update(&prediction, &pose, &moved);
+        if dt > 0.0 {
+            self.motion = Some((moved, dt));
+        }
+        self.take(stamp_ns, pose, &frame);
+        Ok(Estimate {
+            pose,
+            status,
+            degenerate,
+            source_points: source.len(),
+            rms,
+            iterations,
+            threshold: limits.threshold,
+            covariance,
+        })
+    }
+
+    /// What is wrong with `fit` of `of` points, if anything.
+    fn judge(&self, fit: &Fit, of: usize) -> Option<BadFit> {
+        let p = &self.params;
+        if (fit.matched as f64) < p.min_matched_share * of as f64 {
+            return Some(BadFit::FewMatches {
+                matched: fit.matched,
+                of,
+            });
+        }
+        if !fit.converged {
+            return Some(BadFit::NoConvergence {
+                iterations: fit.iterations,
+            });
+        }
+        let usual = median(&self.recent_rms)?;
+        (fit.rms > p.max_residual_ratio * usual && fit.rms > 0.05).then_some(BadFit::Residual {
+            rms: fit.rms,
+            usual,
+        })
+    }
+
+    /// The best good fit from the prediction turned by each of the turn guesses, by matched
+    /// points and then residual.
+    fn turned(
+        &self,
+        source: &[Vector3<f64>],
+        last_pose: &Isometry,
+        delta: &Isometry,
+        limits: &IcpLimits,
+        iterations: &mut usize,
+    ) -> Option<(f64, Fit)> {
+        // Matched within the initial threshold: the guesses may be far from the truth.
+        let wide = IcpLimits {
+            threshold: limits.threshold.max(3.0 * self.params.initial_threshold),
+            kernel: limits.kernel.max(self.params.initial_threshold / 3.0),
+            ..*limits
+        };
+        let mut best: Option<(f64, Fit)> = None;
+        for &degrees in &self.params.turn_guesses_deg {
+            let turn = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), degrees.to_radians());
+            let guess = last_pose * Isometry::from_parts(delta.translation, turn * delta.rotation);
+            let coarse = icp::align(source, &self.map, &guess, &wide);
+            let fit = icp::align(source, &self.map, &coarse.pose, limits);
+            *iterations += coarse.iterations + fit.iterations;
+            if self.judge(&fit, source.len()).is_some() {
+                continue;
+            }
+            let better = best
+                .as_ref()
+                .is_none_or(|(_, b)| (fit.matched, -fit.rms) > (b.matched, -b.rms));
+            if better {
+                best = Some((degrees, fit));
+            }
+        }
+        best
+    }
+
+    fn take(&mut self, stamp_ns: u64, pose: Isometry, frame: &[Vector3<f64>]) {
+        let world: Vec<_> = frame
+            .iter()
+            .map(|q| (pose * nalgebra::Point3::from(*q)).coords)
+            .collect();
+        self.map.add(&world);
+        self.map
+            .keep_within(&pose.translation.vector, self.params.max_range);
+        self.last = Some((stamp_ns, pose));
+    }
+}
+
+fn median(values: &VecDeque<f64>) -> Option<f64> {
+    if values.is_empty() {
+        return None;
+    }
+    let mut sorted: Vec<f64> = values.iter().copied().collect();
+    sorted.sort_by(f64::total_cmp);
+    Some(sorted[sorted.len() / 2])
+}

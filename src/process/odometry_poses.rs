@@ -1,0 +1,112 @@
+//! Poses from scan matching ([`crate::odometry`]), and, with `--poses tf-init`, TF's motion
+//! between scans as the guess it refines.
+
+use std::time::Instant;
+
+use super::prepare::Pending;
+use super::tf_poses::TfPoses;
+use crate::math::Isometry;
+use crate::odometry::{Estimate, Odometry, OdometryParams, Skipped, Status};
+
+/// The world frame of poses from odometry alone, after REP 105.
+pub const ODOMETRY_FRAME: &str = "odom";
+
+/// Poses from odometry.
+pub(super) struct OdometryPoses {
+    odometry: Odometry,
+    /// The world frame: `--world-frame`, else [`ODOMETRY_FRAME`] (or TF's, with tf-init).
+    pub world: String,
+    /// With tf-init: TF, for the first pose and the motion guesses.
+    pub tf: Option<TfPoses>,
+    /// TF's pose of the last scan, with tf-init.
+    last_tf: Option<Isometry>,
+    /// The last scan's stamp and pose, for the twist.
+    last: Option<(u64, Isometry)>,
+    /// Scans that kept their prediction.
+    pub predicted: usize,
+    /// Scans with a direction the scene did not constrain.
+    pub degenerate: usize,
+    /// Seconds spent matching.
+    pub seconds: f64,
+}
+
+/// A scan posed by odometry, with what its Odometry message needs.
+#[derive(Debug, Clone)]
+pub(super) struct Matched {
+    pub estimate: Estimate,
+    /// Linear (m/s) and angular (rad/s) velocity in the sensor frame, from the last scan.
+    pub velocity: Option<([f64; 3], [f64; 3])>,
+    /// A warning for the user, when the fit was bad or degenerate.
+    pub warning: Option<String>,
+}
+
+impl OdometryPoses {
+    /// Odometry in `world` (else [`ODOMETRY_FRAME`]); with `tf`, refining TF's motion.
+    pub fn new(params: OdometryParams, world: Option<String>, tf: Option<TfPoses>) -> Self {
+        OdometryPoses {
+            odometry: Odometry::new(params),
+            world: world.unwrap_or_else(|| ODOMETRY_FRAME.to_string()),
+            tf,
+            last_tf: None,
+            last: None,
+            predicted: 0,
+            degenerate: 0,
+            seconds: 0.0,
+        }
+    }
+
+    /// Poses `cloud` (its points in the sensor frame): the scan matched to the map so far.
+    pub fn pose(&mut self, cloud: &Pending) -> Result<Matched, Skipped> {
+        let started = Instant::now();
+        let stamp_ns = cloud.stamp.to_nanos();
+        let from_tf = self.tf.as_ref().and_then(|tf| {
+            let world = tf.world_name();
+            tf.pose(world, &cloud.frame, stamp_ns).ok()
+        });
+        let start = from_tf.unwrap_or_else(Isometry::identity);
+        let guess = match (self.last_tf, from_tf) {
+            (Some(last), Some(now)) => Some(last.inverse() * now),
+            _ => None,
+        };
+        let result = self
+            .odometry
+            .register(&cloud.points, stamp_ns, &start, guess.as_ref());
+        self.seconds += started.elapsed().as_secs_f64();
+        let estimate = result?;
+        self.last_tf = from_tf;
+        let at = format!("scan at {:.6} s", stamp_ns as f64 / 1e9);
+        let mut warning = None;
+        if let Status::Predicted(why) = &estimate.status {
+            self.predicted += 1;
+            warning = Some(format!(
+                "{at}: scan matching failed ({why}); kept the predicted pose"
+            ));
+        } else if !estimate.degenerate.is_empty() {
+            self.degenerate += 1;
+            let axes: Vec<String> = estimate
+                .degenerate
+                .iter()
+                .map(|a| format!("({:.2}, {:.2}, {:.2})", a.x, a.y, a.z))
+                .collect();
+            warning = Some(format!(
+                "{at}: the scene does not constrain the motion along {}; kept the prediction there",
+                axes.join(" and ")
+            ));
+        }
+        let velocity = self.last.and_then(|(last_stamp, last_pose)| {
+            let dt = stamp_ns.saturating_sub(last_stamp) as f64 * 1e-9;
+            (dt > 0.0).then(|| {
+                let delta = last_pose.inverse() * estimate.pose;
+                let v = delta.translation.vector / dt;
+                let w = delta.rotation.scaled_axis() / dt;
+                ([v.x, v.y, v.z], [w.x, w.y, w.z])
+            })
+        });
+        self.last = Some((stamp_ns, estimate.pose));
+        Ok(Matched {
+            estimate,
+            velocity,
+            warning,
+        })
+    }
+}
