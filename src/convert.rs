@@ -89,11 +89,64 @@ fn read_and_encode(scan: &ScanFile, stamp: Time) -> Result<EncodedScan> {
     }
     let bytes = std::fs::read(&scan.path).map_err(|e| Error::io(&scan.path, e))?;
     let points = kitti::check_scan(&bytes, &scan.path)?;
+    let times_path = kitti::point_times_path(scan).filter(|p| p.is_file());
+    let cloud_cdr = match times_path {
+        Some(path) => {
+            let times = std::fs::read(&path).map_err(|e| Error::io(&path, e))?;
+            if times.len() != points * 4 {
+                return Err(Error::Dataset {
+                    path,
+                    message: format!(
+                        "{} bytes of float32 times for the {points} points of {}",
+                        times.len(),
+                        scan.path.display()
+                    ),
+                });
+            }
+            encode_timed_cloud(&bytes, &times, stamp)?
+        }
+        None => encode_kitti_cloud(&bytes, stamp)?,
+    };
     Ok(EncodedScan {
         frame: scan.frame,
         points,
-        cloud_cdr: encode_kitti_cloud(&bytes, stamp)?,
+        cloud_cdr,
     })
+}
+
+/// A KITTI scan with per-point times as a PointCloud2: x, y, z, intensity and `time` (float32
+/// seconds after the stamp, the Velodyne driver's field), 20 bytes a point.
+fn encode_timed_cloud(bytes: &[u8], times: &[u8], stamp: Time) -> Result<Vec<u8>> {
+    let mut data = Vec::with_capacity(bytes.len() / 4 * 5);
+    for (point, time) in bytes
+        .chunks_exact(kitti::POINT_BYTES)
+        .zip(times.chunks_exact(4))
+    {
+        data.extend_from_slice(point);
+        data.extend_from_slice(time);
+    }
+    let mut fields = pointcloud::xyzi_fields();
+    fields.push(ros2::PointField {
+        name: "time".into(),
+        offset: 16,
+        datatype: ros2::datatype::FLOAT32,
+        count: 1,
+    });
+    let cloud = PointCloud2 {
+        header: Header {
+            stamp,
+            frame_id: LIDAR_FRAME.into(),
+        },
+        height: 1,
+        width: (bytes.len() / kitti::POINT_BYTES) as u32,
+        fields,
+        is_bigendian: false,
+        point_step: 20,
+        row_step: data.len() as u32,
+        data: &data,
+        is_dense: kitti::scan_points(bytes).all(|p| p.iter().all(|v| v.is_finite())),
+    };
+    ros2::cdr::encode_with_capacity(&cloud, data.len() + 256)
 }
 
 /// The log time of `frame`: start + its `times.txt` value, in nanoseconds.

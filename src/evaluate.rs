@@ -13,6 +13,52 @@ pub const KITTI_LENGTHS: [f64; 8] = [100.0, 200.0, 300.0, 400.0, 500.0, 600.0, 7
 /// Segments start at every this many frames, as in the devkit.
 pub const SEGMENT_STEP: usize = 10;
 
+/// The segment lengths for a drive whose true path is `length` m: the devkit's when it is
+/// longer than 800 m, else eight equal steps up to 80% of it.
+///
+/// ```
+/// assert_eq!(scanmap::evaluate::lengths_for(2000.0), scanmap::evaluate::KITTI_LENGTHS);
+/// assert_eq!(scanmap::evaluate::lengths_for(100.0)[..2], [10.0, 20.0]);
+/// ```
+pub fn lengths_for(length: f64) -> [f64; 8] {
+    if length > KITTI_LENGTHS[7] {
+        KITTI_LENGTHS
+    } else {
+        std::array::from_fn(|i| 0.1 * length * (i + 1) as f64)
+    }
+}
+
+/// The pairs of poses `(truth index, estimate index)` at the same instants: by stamp (within
+/// `slack` seconds) when both have stamps, else by position, which needs as many of each.
+pub fn pair_up(
+    truth_stamps: Option<&[f64]>,
+    estimate_stamps: Option<&[f64]>,
+    truth_len: usize,
+    estimate_len: usize,
+    slack: f64,
+) -> Result<Vec<(usize, usize)>, String> {
+    match (truth_stamps, estimate_stamps) {
+        (Some(t), Some(e)) => {
+            let mut pairs = Vec::new();
+            let mut j = 0;
+            for (i, stamp) in t.iter().enumerate() {
+                while j + 1 < e.len() && (e[j + 1] - stamp).abs() <= (e[j] - stamp).abs() {
+                    j += 1;
+                }
+                if e.get(j).is_some_and(|s| (s - stamp).abs() <= slack) {
+                    pairs.push((i, j));
+                }
+            }
+            Ok(pairs)
+        }
+        _ if truth_len == estimate_len => Ok((0..truth_len).map(|i| (i, i)).collect()),
+        _ => Err(format!(
+            "the truth has {truth_len} poses and the estimate {estimate_len}; without stamps in \
+             both, poses are paired by line, so the counts must match"
+        )),
+    }
+}
+
 /// The error of one segment of the trajectory.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SegmentError {

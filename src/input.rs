@@ -89,7 +89,17 @@ fn every_channel(summary: &mcap::Summary) -> String {
 /// not.
 pub fn decode_cloud(
     message: &InputMessage<'_>,
+    points: Vec<Point>,
+) -> std::result::Result<(Header, Vec<Point>), String> {
+    decode_cloud_timed(message, points, None)
+}
+
+/// Like [`decode_cloud`], and with `times`, each point's capture time in seconds after the
+/// stamp into it (left empty if the cloud has none; see [`Layout::times_into`]).
+pub fn decode_cloud_timed(
+    message: &InputMessage<'_>,
     mut points: Vec<Point>,
+    times: Option<&mut Vec<f32>>,
 ) -> std::result::Result<(Header, Vec<Point>), String> {
     if message.channel.message_encoding != ros2::MESSAGE_ENCODING {
         return Err(format!(
@@ -101,6 +111,10 @@ pub fn decode_cloud(
         ros2::cdr::decode(message.data, PointCloud2::TYPE_NAME).map_err(|e| e.to_string())?;
     let layout = Layout::of(&cloud).map_err(|e| e.to_string())?;
     layout.points_into(cloud.data, &mut points);
+    if let Some(times) = times {
+        let stamp_s = cloud.header.stamp.to_nanos() as f64 * 1e-9;
+        layout.times_into(cloud.data, stamp_s, times);
+    }
     Ok((cloud.header.clone(), points))
 }
 

@@ -53,6 +53,17 @@ impl Field {
     }
 }
 
+/// How a cloud gives each point's capture time, found by field name and type.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PointTime {
+    /// `t`, uint32 nanoseconds after the stamp (Ouster).
+    Nanoseconds,
+    /// `time`, float32 seconds after the stamp (the Velodyne driver; negative: before).
+    Seconds,
+    /// `timestamp`, float64 seconds since the epoch (Hesai, Livox and others).
+    Absolute,
+}
+
 /// Where a cloud's values are, checked against its data.
 #[derive(Debug, Clone)]
 pub struct Layout {
@@ -60,6 +71,7 @@ pub struct Layout {
     y: Field,
     z: Field,
     intensity: Option<Field>,
+    time: Option<(Field, PointTime)>,
     point_step: usize,
     row_step: usize,
     width: usize,
@@ -97,6 +109,29 @@ fn find(
         offset: field.offset as usize,
         datatype: field.datatype,
     }))
+}
+
+/// The per-point time field of `fields`: `t` as uint32, `time` as float32 or `timestamp` as
+/// float64; a field of one of these names but another type is not taken for a time.
+fn point_time(
+    fields: &[PointField],
+    point_step: usize,
+) -> Result<Option<(Field, PointTime)>, CloudFault> {
+    let kinds = [
+        ("t", datatype::UINT32, PointTime::Nanoseconds),
+        ("time", datatype::FLOAT32, PointTime::Seconds),
+        ("timestamp", datatype::FLOAT64, PointTime::Absolute),
+    ];
+    for (name, wanted, kind) in kinds {
+        if fields
+            .iter()
+            .any(|f| f.name == name && f.datatype == wanted)
+            && let Some(field) = find(fields, &[name], point_step)?
+        {
+            return Ok(Some((field, kind)));
+        }
+    }
+    Ok(None)
 }
 
 impl Layout {
@@ -140,12 +175,51 @@ impl Layout {
                 &["intensity", "reflectance", "i"],
                 point_step,
             )?,
+            time: point_time(&cloud.fields, point_step)?,
             point_step,
             row_step: row_step as usize,
             width: width as usize,
             height: height as usize,
             big_endian: cloud.is_bigendian,
         })
+    }
+
+    /// How the cloud gives its points' capture times, if it does.
+    pub fn point_time(&self) -> Option<PointTime> {
+        self.time.map(|(_, kind)| kind)
+    }
+
+    /// Each point's capture time in seconds after `stamp_s` (the cloud's stamp), for the same
+    /// points, in the same order, as [`points_into`](Self::points_into) gives; into `out`
+    /// (emptied first). Empty if the cloud has no times.
+    pub fn times_into(&self, data: &[u8], stamp_s: f64, out: &mut Vec<f32>) {
+        out.clear();
+        let Some((field, kind)) = self.time else {
+            return;
+        };
+        let be = self.big_endian;
+        out.reserve_exact(self.width * self.height);
+        for row in 0..self.height {
+            let row_data = &data[row * self.row_step..];
+            for col in 0..self.width {
+                let p = &row_data[col * self.point_step..(col + 1) * self.point_step];
+                let (x, y, z) = (self.x.read(p, be), self.y.read(p, be), self.z.read(p, be));
+                if !(x.is_finite() && y.is_finite() && z.is_finite()) {
+                    continue;
+                }
+                let value = field.read(p, be);
+                let seconds = match kind {
+                    PointTime::Nanoseconds => value * 1e-9,
+                    PointTime::Seconds => value,
+                    PointTime::Absolute => value - stamp_s,
+                };
+                out.push(if seconds.is_finite() {
+                    seconds as f32
+                } else {
+                    0.0
+                });
+            }
+        }
     }
 
     /// Whether this is the layout KITTI and scanmap write: little-endian float32 x, y, z,

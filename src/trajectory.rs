@@ -100,6 +100,44 @@ pub fn parse_tum(text: &str, path: &Path) -> Result<Vec<(f64, Isometry)>> {
     Ok(out)
 }
 
+/// A trajectory read from a file: its poses, and their stamps (seconds) if the file has them.
+#[derive(Debug, Clone)]
+pub struct Trajectory {
+    /// The poses, in file order.
+    pub poses: Vec<Isometry>,
+    /// Their stamps, from a TUM file; `None` from a KITTI one.
+    pub stamps: Option<Vec<f64>>,
+}
+
+/// Reads a TUM or KITTI trajectory file, told apart by the numbers on its first pose line (8
+/// or 12).
+pub fn read(path: &Path) -> Result<Trajectory> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let first = text
+        .lines()
+        .map(str::trim)
+        .find(|l| !l.is_empty() && !l.starts_with('#'));
+    let Some(first) = first else {
+        return Err(Error::Dataset {
+            path: path.into(),
+            message: "no poses in the file".into(),
+        });
+    };
+    match first.split_whitespace().count() {
+        12 => Ok(Trajectory {
+            poses: crate::kitti::parse::parse_poses(&text, path)?,
+            stamps: None,
+        }),
+        _ => {
+            let stamped = parse_tum(&text, path)?;
+            Ok(Trajectory {
+                stamps: Some(stamped.iter().map(|(t, _)| *t).collect()),
+                poses: stamped.into_iter().map(|(_, p)| p).collect(),
+            })
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

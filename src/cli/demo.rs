@@ -72,6 +72,7 @@ pub(super) fn run_demo(args: DemoArgs) -> Result<ExitCode> {
         odometry_voxel: OdometryParams::default().voxel,
         max_range: OdometryParams::default().max_range,
         min_range: OdometryParams::default().min_range,
+        no_deskew: false,
         resolution: 0.2,
         extent: 80.0,
         windows: vec![5, 10, 15],

@@ -2,6 +2,7 @@
 
 mod batch;
 mod demo;
+mod evaluate;
 mod view;
 
 use std::io::IsTerminal;
@@ -44,6 +45,9 @@ enum Command {
     View(view::ViewArgs),
     /// Run the whole job on built-in synthetic data and say where the results are.
     Demo(demo::DemoArgs),
+    /// Compare an estimated trajectory with the truth: relative (KITTI devkit) and absolute
+    /// errors.
+    Evaluate(evaluate::EvaluateArgs),
 }
 
 #[derive(Debug, Args)]
@@ -156,6 +160,9 @@ struct ProcessArgs {
     /// Scan matching: returns closer than this many metres are dropped (the platform).
     #[arg(long, default_value_t = OdometryParams::default().min_range)]
     min_range: f64,
+    /// Scan matching: do not deskew clouds that carry per-point times (t, time or timestamp).
+    #[arg(long)]
+    no_deskew: bool,
     /// Grid cell size in metres.
     #[arg(long, default_value_t = 0.2)]
     resolution: f64,
@@ -239,6 +246,7 @@ impl ProcessArgs {
                 voxel: positive("--odometry-voxel", self.odometry_voxel)?,
                 max_range,
                 min_range: self.min_range,
+                deskew: !self.no_deskew,
                 ..OdometryParams::default()
             },
             mapper: MapperParams {
@@ -283,6 +291,22 @@ struct SynthShape {
     /// Rays per beam per turn.
     #[arg(long, default_value_t = 2000, value_parser = clap::value_parser!(u64).range(1..=20000))]
     azimuth_steps: u64,
+    /// Turn the LiDAR about its vertical axis while driving, in degrees per second (300 at
+    /// 10 Hz is 30° between scans).
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true, value_parser = finite)]
+    turn_rate: f64,
+    /// Move the LiDAR during each sweep, and write each point's time (point_times/), so that
+    /// deskewing can be tested.
+    #[arg(long)]
+    motion_distortion: bool,
+}
+
+/// A finite number, for flags where NaN or infinity mean nothing.
+fn finite(text: &str) -> std::result::Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(v) if v.is_finite() => Ok(v),
+        _ => Err(format!("{text:?} is not a finite number")),
+    }
 }
 
 impl SynthShape {
@@ -295,6 +319,8 @@ impl SynthShape {
                 azimuth_steps: self.azimuth_steps as usize,
                 ..LidarParams::default()
             },
+            turn_rate_deg_s: self.turn_rate,
+            motion_distortion: self.motion_distortion,
             ..SynthParams::default()
         }
     }
@@ -319,6 +345,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         Command::Synth(args) => run_synth(args),
         Command::View(args) => view::run_view(args),
         Command::Demo(args) => demo::run_demo(args),
+        Command::Evaluate(args) => evaluate::run_evaluate(args),
     }
 }
 

@@ -151,6 +151,23 @@ impl Sequence {
     }
 }
 
+/// The folder beside `velodyne/` that may hold each scan's per-point capture times,
+/// `NNNNNN.bin` of float32 seconds after the scan's stamp, one per point: scanmap's own
+/// addition to the layout (`synth --motion-distortion` writes it; `convert` carries it into a
+/// `time` field).
+pub const POINT_TIMES_DIR: &str = "point_times";
+
+/// Where the per-point times of `scan` would be ([`POINT_TIMES_DIR`]).
+pub fn point_times_path(scan: &ScanFile) -> Option<PathBuf> {
+    let velodyne = scan.path.parent()?;
+    Some(
+        velodyne
+            .parent()?
+            .join(POINT_TIMES_DIR)
+            .join(scan.path.file_name()?),
+    )
+}
+
 /// The `NNNNNN.bin` files of `dir/velodyne`, by frame number; other files are ignored.
 pub fn list_scans(dir: &Path) -> Result<Vec<ScanFile>> {
     if !dir.is_dir() {

@@ -10,16 +10,39 @@ use crate::pointcloud::Point;
 /// Moves each of `points` (sensor frame), captured `offsets[i]` seconds after the stamp
 /// (negative: before), into the sensor frame at the stamp, for a sensor that moved by `motion`
 /// in `dt` seconds.
+///
+/// The motion is worked out for [`STEPS`] moments spread over the points' times, and each
+/// point takes the nearest: at most 1/(2·STEPS) of the sweep's motion off.
 pub fn deskew(points: &mut [Point], offsets: &[f32], motion: &Isometry, dt: f64) {
+    let (low, high) = offsets
+        .iter()
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), &t| {
+            (l.min(t), h.max(t))
+        });
+    if !(low.is_finite() && high.is_finite()) {
+        return;
+    }
+    let span = (high - low) as f64;
+    let step = span / (STEPS - 1) as f64;
+    // stamp_from_point: where the sensor was at each moment, seen from the stamp.
+    let at: Vec<Isometry> = (0..STEPS)
+        .map(|i| scaled(motion, dt, low as f64 + step * i as f64))
+        .collect();
     for (p, &offset) in points.iter_mut().zip(offsets) {
-        // stamp_from_point: where the sensor was at the point's time, seen from the stamp.
-        let stamp_from_point = scaled(motion, dt, offset as f64);
-        let q = stamp_from_point * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+        let i = if step > 0.0 {
+            (((offset - low) as f64 / step).round() as usize).min(STEPS - 1)
+        } else {
+            0
+        };
+        let q = at[i] * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
         p[0] = q.x as f32;
         p[1] = q.y as f32;
         p[2] = q.z as f32;
     }
 }
+
+/// Moments of the sweep the motion is worked out for.
+pub const STEPS: usize = 2048;
 
 #[cfg(test)]
 mod tests {

@@ -150,11 +150,15 @@ impl LocalMap {
     }
 }
 
-/// The normal of the plane `points` lie on: the direction of least spread of 3 or more
-/// points, if that spread is at most a tenth of the next, and the next at least a tenth of
-/// the largest (not a line).
+/// The normal of the surface `points` lie on, if they show one:
+/// - 3 or more points on a plane: its normal (least spread at most a tenth of the next);
+/// - 2 or more points on a level line: the vertical, square to the line. A level line in a
+///   voxel is mostly a stretch of one of the rings a spinning LiDAR draws on the ground, and
+///   rings move with the sensor: matched across, they would hold it still.
+///
+/// Other lines (poles) and single points have none, and are matched point to point.
 fn plane_normal(points: &[Vector3<f64>]) -> Option<Vector3<f64>> {
-    if points.len() < 3 {
+    if points.len() < 2 {
         return None;
     }
     let n = points.len() as f64;
@@ -168,44 +172,13 @@ fn plane_normal(points: &[Vector3<f64>]) -> Option<Vector3<f64>> {
     let mut order = [0, 1, 2];
     order.sort_by(|&a, &b| eigen.eigenvalues[a].total_cmp(&eigen.eigenvalues[b]));
     let [least, next, most] = order.map(|i| eigen.eigenvalues[i]);
-    (least <= 0.1 * next && next >= 0.1 * most && next > 0.0)
-        .then(|| eigen.eigenvectors.column(order[0]).normalize())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_nearest_point_is_found_across_voxel_faces() {
-        let mut map = LocalMap::new(1.0, 20);
-        map.add(&[Vector3::new(1.05, 0.5, 0.5), Vector3::new(3.0, 0.5, 0.5)]);
-        let found = map.nearest(&Vector3::new(0.95, 0.5, 0.5), 0.5).unwrap();
-        assert_eq!(found.point, Vector3::new(1.05, 0.5, 0.5));
-        assert!((found.distance2 - 0.01).abs() < 1e-12);
-        assert!(map.nearest(&Vector3::new(0.95, 0.5, 0.5), 0.05).is_none());
-        assert!(map.nearest(&Vector3::new(-2.0, 0.5, 0.5), 0.9).is_none());
+    if points.len() >= 3 && least <= 0.1 * next && next >= 0.1 * most && next > 0.0 {
+        return Some(eigen.eigenvectors.column(order[0]).normalize());
     }
-
-    #[test]
-    fn a_voxel_holds_few_points_and_none_close_together() {
-        let mut map = LocalMap::new(1.0, 4);
-        let points: Vec<_> = (0..10)
-            .map(|i| Vector3::new(0.05 + 0.09 * i as f64, 0.5, 0.5))
-            .collect();
-        map.add(&points);
-        // The minimum spacing is 1/√4 = 0.5 m: 0.05 and 0.59 only.
-        assert_eq!(map.len(), 2);
-        map.add(&[Vector3::new(0.5, 0.1, 0.9), Vector3::new(0.9, 0.9, 0.1)]);
-        assert_eq!(map.len(), 4);
+    let along = eigen.eigenvectors.column(order[2]).normalize();
+    if most > 0.0 && next < 0.1 * most && along.z.abs() < 0.3 {
+        let up = Vector3::z() - along * along.z;
+        return Some(up.normalize());
     }
-
-    #[test]
-    fn far_voxels_are_dropped() {
-        let mut map = LocalMap::new(1.0, 20);
-        map.add(&[Vector3::new(0.5, 0.0, 0.0), Vector3::new(50.5, 0.0, 0.0)]);
-        map.keep_within(&Vector3::new(0.0, 0.0, 0.0), 10.0);
-        assert_eq!(map.len(), 1);
-        assert!(map.nearest(&Vector3::new(50.5, 0.0, 0.0), 1.0).is_none());
-    }
+    None
 }

@@ -197,8 +197,14 @@ impl std::fmt::Display for Skipped {
     }
 }
 
+/// Sensor-frame points in f64.
+type Points = Vec<Vector3<f64>>;
+
 /// The fits the residual check compares against.
 const RECENT: usize = 20;
+
+/// How many times a deskewed scan is deskewed again by its own estimate and matched again.
+const DESKEW_PASSES: usize = 2;
 
 /// The odometry's state: the local map, the last pose and motion, and the threshold.
 #[derive(Debug, Clone)]
@@ -211,6 +217,9 @@ pub struct Odometry {
     /// The motion from the scan before the last to the last, and the seconds it took.
     motion: Option<(Isometry, f64)>,
     recent_rms: VecDeque<f64>,
+    /// The first scan's points and times as they came, until the motion that deskews it is
+    /// known (at the second scan).
+    first_raw: Option<(Vec<Point>, Vec<f32>)>,
 }
 
 impl Odometry {
@@ -227,6 +236,7 @@ impl Odometry {
             last: None,
             motion: None,
             recent_rms: VecDeque::with_capacity(RECENT),
+            first_raw: None,
         }
     }
 
@@ -235,22 +245,133 @@ impl Odometry {
         &self.params
     }
 
-    /// The velocity of the last motion as a motion per second, for deskewing.
-    pub fn velocity(&self) -> Option<(Isometry, f64)> {
-        self.motion
-    }
-
     /// Poses one scan of sensor-frame `points` taken at `stamp_ns`, and adds it to the map.
     ///
-    /// `guess`, when given, is the motion since the last scan another source (TF) measured:
-    /// it replaces the constant-velocity prediction. The first scan is posed at `start`.
+    /// `times`, if not empty, holds each point's capture time in seconds after the stamp: the
+    /// points are then deskewed in place (with [`OdometryParams::deskew`]), into the sensor
+    /// frame at the stamp, by the predicted motion. `guess`, when given, is the motion since
+    /// the last scan another source (TF) measured: it replaces the constant-velocity
+    /// prediction. The first scan is posed at `start`.
     pub fn register(
         &mut self,
-        points: &[Point],
+        points: &mut [Point],
+        times: &[f32],
         stamp_ns: u64,
         start: &Isometry,
         guess: Option<&Isometry>,
     ) -> Result<Estimate, Skipped> {
+        let predicted = self.predicted_motion(stamp_ns, guess);
+        let deskewing = self.params.deskew && !times.is_empty() && times.len() == points.len();
+        let raw = match predicted {
+            Some((motion, dt)) if deskewing && dt > 0.0 => {
+                let raw = points.to_vec();
+                deskew::deskew(points, times, &motion, dt);
+                Some((raw, dt))
+            }
+            _ => None,
+        };
+        let (mut frame, mut source) = self.thin(points)?;
+        let Some((_, last_pose)) = self.last else {
+            let estimate = Estimate {
+                pose: *start,
+                status: Status::First,
+                degenerate: Vec::new(),
+                source_points: source.len(),
+                rms: 0.0,
+                iterations: 0,
+                threshold: 3.0 * self.threshold.sigma(),
+                covariance: None,
+            };
+            if deskewing {
+                self.first_raw = Some((points.to_vec(), times.to_vec()));
+            }
+            self.take(stamp_ns, *start, &frame);
+            return Ok(estimate);
+        };
+        let delta = predicted.map_or_else(Isometry::identity, |(d, _)| d);
+        let prediction = last_pose * delta;
+        let sigma = self.threshold.sigma();
+        let limits = IcpLimits {
+            threshold: 3.0 * sigma,
+            kernel: sigma / 3.0,
+            max_iterations: self.params.max_iterations,
+            convergence: self.params.convergence,
+        };
+        let mut iterations = 0;
+        let (mut fit, status) = self.fit(&source, &last_pose, &delta, &limits, &mut iterations);
+        // Deskewed by the predicted motion, the scan is bent by the prediction's error, and
+        // the next scan's prediction is this scan's estimate: fed back, the errors alternate
+        // and grow. Deskewed again by the motion just estimated, and matched again, the error
+        // shrinks instead.
+        if let (Some((raw, dt)), Some(first)) = (&raw, fit.as_ref().map(|f| f.pose)) {
+            let mut pose = first;
+            for _ in 0..DESKEW_PASSES {
+                points.copy_from_slice(raw);
+                let motion = last_pose.inverse() * pose;
+                deskew::deskew(points, times, &motion, *dt);
+                (frame, source) = self.thin(points)?;
+                let again = icp::align(&source, &self.map, &pose, &limits);
+                iterations += again.iterations;
+                if self.judge(&again, source.len()).is_some() {
+                    break;
+                }
+                pose = again.pose;
+                fit = Some(again);
+            }
+        }
+        // The first scan went into the map as it came; now that the motion is known, it goes
+        // in deskewed, and this scan is matched to it again.
+        if let (Some((mut first, first_times)), Some(pose), Some((_, dt))) = (
+            self.first_raw.take(),
+            fit.as_ref().map(|f| f.pose),
+            predicted,
+        ) {
+            deskew::deskew(&mut first, &first_times, &(last_pose.inverse() * pose), dt);
+            if let Ok((first_frame, _)) = self.thin(&first) {
+                self.map = LocalMap::new(self.params.voxel, self.params.max_points_per_voxel);
+                self.add_to_map(&last_pose, &first_frame);
+                let again = icp::align(&source, &self.map, &pose, &limits);
+                iterations += again.iterations;
+                if self.judge(&again, source.len()).is_none() {
+                    fit = Some(again);
+                }
+            }
+        }
+        let covariance = fit
+            .as_ref()
+            .and_then(|f| f.covariance)
+            .map(|c| std::array::from_fn(|i| c[(i / 6, i % 6)]));
+        let rms = fit.as_ref().map_or(0.0, |f| f.rms);
+        let (pose, degenerate) = match &fit {
+            Some(fit) => self.keep_prediction_where_free(fit, &source, &prediction),
+            None => (prediction, Vec::new()),
+        };
+        if fit.is_some() {
+            self.recent_rms.push_back(rms);
+            if self.recent_rms.len() > RECENT {
+                self.recent_rms.pop_front();
+            }
+        }
+        let moved = last_pose.inverse() * pose;
+        self.threshold.update(&prediction, &pose, &moved);
+        if let Some((_, dt)) = predicted.filter(|(_, dt)| *dt > 0.0) {
+            self.motion = Some((moved, dt));
+        }
+        self.take(stamp_ns, pose, &frame);
+        Ok(Estimate {
+            pose,
+            status,
+            degenerate,
+            source_points: source.len(),
+            rms,
+            iterations,
+            threshold: limits.threshold,
+            covariance,
+        })
+    }
+
+    /// The range filter and the two thinnings: the points for the map and those to match.
+    fn thin(&self, points: &[Point]) -> Result<(Points, Points), Skipped> {
         let p = &self.params;
         let (min2, max2) = (p.min_range * p.min_range, p.max_range * p.max_range);
         let kept: Vec<Vector3<f64>> = points
@@ -269,83 +390,66 @@ impl Odometry {
                 needed: p.min_points,
             });
         }
-        let Some((last_stamp, last_pose)) = self.last else {
-            let estimate = Estimate {
-                pose: *start,
-                status: Status::First,
-                degenerate: Vec::new(),
-                source_points: source.len(),
-                rms: 0.0,
-                iterations: 0,
-                threshold: 3.0 * self.threshold.sigma(),
-                covariance: None,
-            };
-            self.take(stamp_ns, *start, &frame);
-            return Ok(estimate);
+        Ok((frame, source))
+    }
+
+    /// The fit from the prediction, or if it is bad from a turned guess; `None` with why, if
+    /// none is good.
+    fn fit(
+        &self,
+        source: &[Vector3<f64>],
+        last_pose: &Isometry,
+        delta: &Isometry,
+        limits: &IcpLimits,
+        iterations: &mut usize,
+    ) -> (Option<Fit>, Status) {
+        let fit = icp::align(source, &self.map, &(last_pose * delta), limits);
+        *iterations += fit.iterations;
+        match self.judge(&fit, source.len()) {
+            None => (Some(fit), Status::Matched),
+            Some(bad) => match self.turned(source, last_pose, delta, limits, iterations) {
+                Some((degrees, turned)) => (Some(turned), Status::Turned(degrees)),
+                None => (None, Status::Predicted(bad)),
+            },
+        }
+    }
+
+    /// `fit`'s pose, with its translation along the directions the scene does not constrain
+    /// put back to the prediction's; and those directions.
+    fn keep_prediction_where_free(
+        &self,
+        fit: &Fit,
+        source: &[Vector3<f64>],
+        prediction: &Isometry,
+    ) -> (Isometry, Vec<Vector3<f64>>) {
+        let mut pose = fit.pose;
+        let world: Vec<_> = source
+            .iter()
+            .map(|q| (pose * nalgebra::Point3::from(*q)).coords)
+            .collect();
+        let Some(facing) = degeneracy::facing(&self.map, &world) else {
+            return (pose, Vec::new());
         };
+        let free = degeneracy::free_axes(&facing, self.params.degenerate_share);
+        for axis in &free {
+            let off = pose.translation.vector - prediction.translation.vector;
+            pose.translation.vector -= axis * axis.dot(&off);
+        }
+        (pose, free)
+    }
+
+    /// The motion predicted from the last scan to one at `stamp_ns`, and the seconds between
+    /// them: `guess` if given, else the last motion scaled to the time since; `None` before
+    /// the first scan, and an identity motion before the second.
+    fn predicted_motion(&self, stamp_ns: u64, guess: Option<&Isometry>) -> Option<(Isometry, f64)> {
+        let (last_stamp, _) = self.last?;
         let dt = stamp_ns.saturating_sub(last_stamp) as f64 * 1e-9;
         let delta = match (guess, self.motion) {
             (Some(guess), _) => *guess,
             (None, Some((motion, motion_dt))) => motion::scaled(&motion, motion_dt, dt),
             (None, None) => Isometry::identity(),
         };
-        let prediction = last_pose * delta;
-        let sigma = self.threshold.sigma();
-        let limits = IcpLimits {
-            threshold: 3.0 * sigma,
-            kernel: sigma / 3.0,
-            max_iterations: p.max_iterations,
-            convergence: p.convergence,
-        };
-        let fit = icp::align(&source, &self.map, &prediction, &limits);
-        let mut iterations = fit.iterations;
-        let (fit, status) = match self.judge(&fit, source.len()) {
-            None => (Some(fit), Status::Matched),
-            Some(bad) => match self.turned(&source, &last_pose, &delta, &limits, &mut iterations) {
-                Some((degrees, turned)) => (Some(turned), Status::Turned(degrees)),
-                None => (None, Status::Predicted(bad)),
-            },
-        };
-        let mut pose = fit.as_ref().map_or(prediction, |f| f.pose);
-        let rms = fit.as_ref().map_or(0.0, |f| f.rms);
-        let covariance = fit
-            .and_then(|f| f.covariance)
-            .map(|c| std::array::from_fn(|i| c[(i / 6, i % 6)]));
-        let mut degenerate = Vec::new();
-        if !matches!(status, Status::Predicted(_)) {
-            let world: Vec<_> = source
-                .iter()
-                .map(|q| pose * nalgebra::Point3::from(*q))
-                .collect();
-            let world: Vec<_> = world.iter().map(|q| q.coords).collect();
-            if let Some(facing) = degeneracy::facing(&self.map, &world) {
-                degenerate = degeneracy::free_axes(&facing, p.degenerate_share);
-                for axis in &degenerate {
-                    let off = pose.translation.vector - prediction.translation.vector;
-                    pose.translation.vector -= axis * axis.dot(&off);
-                }
-            }
-            self.recent_rms.push_back(rms);
-            if self.recent_rms.len() > RECENT {
-                self.recent_rms.pop_front();
-            }
-        }
-        let moved = last_pose.inverse() * pose;
-        self.threshold.update(&prediction, &pose, &moved);
-        if dt > 0.0 {
-            self.motion = Some((moved, dt));
-        }
-        self.take(stamp_ns, pose, &frame);
-        Ok(Estimate {
-            pose,
-            status,
-            degenerate,
-            source_points: source.len(),
-            rms,
-            iterations,
-            threshold: limits.threshold,
-            covariance,
-        })
+        Some((delta, dt))
     }
 
     /// What is wrong with `fit` of `of` points, if anything.
@@ -406,14 +510,18 @@ impl Odometry {
     }
 
     fn take(&mut self, stamp_ns: u64, pose: Isometry, frame: &[Vector3<f64>]) {
+        self.add_to_map(&pose, frame);
+        self.map
+            .keep_within(&pose.translation.vector, self.params.max_range);
+        self.last = Some((stamp_ns, pose));
+    }
+
+    fn add_to_map(&mut self, pose: &Isometry, frame: &[Vector3<f64>]) {
         let world: Vec<_> = frame
             .iter()
             .map(|q| (pose * nalgebra::Point3::from(*q)).coords)
             .collect();
         self.map.add(&world);
-        self.map
-            .keep_within(&pose.translation.vector, self.params.max_range);
-        self.last = Some((stamp_ns, pose));
     }
 }
 

@@ -55,8 +55,13 @@ impl OdometryPoses {
         }
     }
 
+    /// Whether scans are deskewed where they carry per-point times.
+    pub fn deskews(&self) -> bool {
+        self.odometry.params().deskew
+    }
+
     /// Poses `cloud` (its points in the sensor frame): the scan matched to the map so far.
-    pub fn pose(&mut self, cloud: &Pending) -> Result<Matched, Skipped> {
+    pub fn pose(&mut self, cloud: &mut Pending) -> Result<Matched, Skipped> {
         let started = Instant::now();
         let stamp_ns = cloud.stamp.to_nanos();
         let from_tf = self.tf.as_ref().and_then(|tf| {
@@ -68,9 +73,13 @@ impl OdometryPoses {
             (Some(last), Some(now)) => Some(last.inverse() * now),
             _ => None,
         };
-        let result = self
-            .odometry
-            .register(&cloud.points, stamp_ns, &start, guess.as_ref());
+        let result = self.odometry.register(
+            &mut cloud.points,
+            &cloud.times,
+            stamp_ns,
+            &start,
+            guess.as_ref(),
+        );
         self.seconds += started.elapsed().as_secs_f64();
         let estimate = result?;
         self.last_tf = from_tf;

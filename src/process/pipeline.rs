@@ -209,13 +209,16 @@ impl<'p> Run<'p> {
             self.buffers.recycle_points(spent);
         }
         let points = self.buffers.points.pop().unwrap_or_default();
-        match input::decode_cloud(message, points) {
+        let mut times = Vec::new();
+        let wanted = self.poses.wants_point_times().then_some(&mut times);
+        match input::decode_cloud_timed(message, points, wanted) {
             Ok((header, points)) => self.pending.push_back(Pending {
                 index: self.counts.clouds - 1,
                 log_time: message.log_time,
                 stamp: header.stamp,
                 frame: header.frame_id.trim_start_matches('/').to_string(),
                 points,
+                times,
             }),
             Err(fault) => {
                 self.counts.malformed += 1;
@@ -253,13 +256,13 @@ impl<'p> Run<'p> {
 
     /// Poses a cloud and starts its registration and observation on the thread pool; finishes
     /// the oldest scans in flight beyond [`IN_FLIGHT`].
-    fn map_cloud(&mut self, cloud: Pending, events: &mut dyn FnMut(Event)) -> Result<()> {
+    fn map_cloud(&mut self, mut cloud: Pending, events: &mut dyn FnMut(Event)) -> Result<()> {
         let (world, warning) = self.poses.world(&cloud.frame);
         if let Some(warning) = warning {
             self.warn(warning, events);
         }
         let stamp_ns = cloud.stamp.to_nanos();
-        let (world_from_sensor, matched) = match self.poses.pose(&world, &cloud) {
+        let (world_from_sensor, matched) = match self.poses.pose(&world, &mut cloud) {
             Ok(Posed {
                 world_from_sensor,
                 matched,

@@ -156,7 +156,7 @@ impl PoseSource {
     }
 
     /// `world_from_sensor` for `cloud`.
-    pub fn pose(&mut self, world: &str, cloud: &Pending) -> Result<Posed, Unposed> {
+    pub fn pose(&mut self, world: &str, cloud: &mut Pending) -> Result<Posed, Unposed> {
         match self {
             PoseSource::Tf(s) | PoseSource::Auto(s, ..) => s
                 .pose(world, &cloud.frame, cloud.stamp.to_nanos())
@@ -172,6 +172,16 @@ impl PoseSource {
                     matched: Some(matched),
                 })
             }
+        }
+    }
+
+    /// Whether clouds' per-point times are wanted: for deskewing, when scan matching may pose
+    /// them.
+    pub fn wants_point_times(&self) -> bool {
+        match self {
+            PoseSource::Tf(_) => false,
+            PoseSource::Odometry(o) => o.deskews(),
+            PoseSource::Auto(_, odometry, _) => odometry.deskew,
         }
     }
 

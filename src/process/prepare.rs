@@ -21,6 +21,9 @@ pub(super) struct Pending {
     pub stamp: Time,
     pub frame: String,
     pub points: Vec<Point>,
+    /// Each point's capture time in seconds after the stamp, when wanted and given (else
+    /// empty).
+    pub times: Vec<f32>,
 }
 
 /// Emptied per-scan buffers, reused: a fresh multi-megabyte buffer costs a page fault per

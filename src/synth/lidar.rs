@@ -50,6 +50,9 @@ pub struct SimulatedScan {
     pub labels: Vec<u32>,
     /// Each return in the world, `world_from_lidar` applied in f64 to the stored f32 point.
     pub world: Vec<[f64; 3]>,
+    /// Each return's capture time as a share of the sweep, 0 at its start (the first column)
+    /// to 1 at its end.
+    pub sweep: Vec<f32>,
 }
 
 fn reflectance(kind: Option<Kind>) -> f32 {
@@ -69,14 +72,28 @@ pub fn simulate(
     params: &LidarParams,
     seed: u64,
 ) -> SimulatedScan {
-    let origin = Point3::from(world_from_lidar.translation.vector);
+    simulate_moving(scene, &|_| *world_from_lidar, params, seed)
+}
+
+/// Like [`simulate`], for a LiDAR that moves during the sweep: `world_from_lidar_at(s)` is its
+/// pose at the share `s` of the sweep (0 at the first column, 1 after the last). Each column
+/// is cast from its own pose, and its points are stored in the LiDAR frame of that moment.
+pub fn simulate_moving(
+    scene: &Scene,
+    world_from_lidar_at: &(dyn Fn(f64) -> Isometry + Sync),
+    params: &LidarParams,
+    seed: u64,
+) -> SimulatedScan {
+    let middle = world_from_lidar_at(0.5);
+    let origin = Point3::from(middle.translation.vector);
     let reach = params.max_range;
     let nearby: Vec<_> = scene
         .objects
         .iter()
         .filter(|o| {
             let [x, y] = o.centre();
-            (x - origin.x).hypot(y - origin.y) <= reach + o.bounding_radius()
+            // The sensor moves little in a sweep: 5 m of slack covers 180 km/h at 10 Hz.
+            (x - origin.x).hypot(y - origin.y) <= reach + o.bounding_radius() + 5.0
         })
         .collect();
     let elevations: Vec<f64> = (0..params.beams)
@@ -96,8 +113,10 @@ pub fn simulate(
         .map(|step| {
             let mut rng =
                 ChaCha8Rng::seed_from_u64(seed ^ (step as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
-            let azimuth = std::f64::consts::PI
-                - std::f64::consts::TAU * step as f64 / params.azimuth_steps as f64;
+            let share = step as f64 / params.azimuth_steps as f64;
+            let world_from_lidar = world_from_lidar_at(share);
+            let origin = Point3::from(world_from_lidar.translation.vector);
+            let azimuth = std::f64::consts::PI - std::f64::consts::TAU * share;
             let mut column = SimulatedScan::default();
             for &elevation in &elevations {
                 let dir_lidar = Vector3::new(
@@ -135,6 +154,7 @@ pub fn simulate(
                     .push([stored[0], stored[1], stored[2], intensity]);
                 column.labels.push(hit.map_or(0, |o| o.id));
                 column.world.push([world.x, world.y, world.z]);
+                column.sweep.push(share as f32);
             }
             column
         })
@@ -145,6 +165,7 @@ pub fn simulate(
         scan.points.extend(column.points);
         scan.labels.extend(column.labels);
         scan.world.extend(column.world);
+        scan.sweep.extend(column.sweep);
     }
     scan
 }

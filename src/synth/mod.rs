@@ -11,6 +11,7 @@
 //! OUT/truth/scene.json      the objects (ground is z = 0)
 //! OUT/truth/world_from_lidar.txt   the true LiDAR pose per frame, 3×4 row-major
 //! OUT/truth/NNNNNN.bin      per return: float32 world x, y, z and uint32 object id (0 = ground)
+//! OUT/point_times/NNNNNN.bin  with motion distortion: float32 seconds after the scan's stamp
 //! ```
 
 mod lidar;
@@ -23,11 +24,11 @@ use std::path::{Path, PathBuf};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-pub use lidar::{LidarParams, SimulatedScan, simulate};
+pub use lidar::{LidarParams, SimulatedScan, simulate, simulate_moving};
 pub use scene::{Kind, Object, Scene, Shape};
 
 use crate::error::{Error, Result};
-use crate::kitti::{IDEAL_CAM_FROM_LIDAR_ROWS, world_from_cam0};
+use crate::kitti::{self, IDEAL_CAM_FROM_LIDAR_ROWS, world_from_cam0};
 use crate::math::{
     Isometry, Translation3, UnitQuaternion, Vector3, rotation_from_rows, row_major_3x4,
 };
@@ -47,6 +48,13 @@ pub struct SynthParams {
     pub rate_hz: f64,
     /// Height of the LiDAR above the ground in metres. Default 1.73 (KITTI).
     pub sensor_height: f64,
+    /// How fast the LiDAR turns about its vertical axis as it drives, in degrees per second,
+    /// as a hand-held or legged platform does. Default 0.
+    pub turn_rate_deg_s: f64,
+    /// Whether the LiDAR moves during each sweep, as a spinning one does: each column is cast
+    /// from the pose of its moment, and `point_times/` holds each point's time. Off: every
+    /// sweep is a snapshot at its stamp (KITTI odometry's scans are compensated that way).
+    pub motion_distortion: bool,
 }
 
 impl Default for SynthParams {
@@ -58,6 +66,8 @@ impl Default for SynthParams {
             speed: 8.6,
             rate_hz: 10.0,
             sensor_height: 1.73,
+            turn_rate_deg_s: 0.0,
+            motion_distortion: false,
         }
     }
 }
@@ -95,6 +105,14 @@ pub fn pose_at(distance: f64, sensor_height: f64) -> Isometry {
     )
 }
 
+/// The LiDAR's true pose `frames` frames into the drive of `params` (a fraction for a moment
+/// within a sweep): down the road at the set speed, turned by the turn rate.
+pub fn pose_at_frame(params: &SynthParams, frames: f64) -> Isometry {
+    let on_road = pose_at(params.speed / params.rate_hz * frames, params.sensor_height);
+    let turn = (params.turn_rate_deg_s * frames / params.rate_hz).to_radians();
+    on_road * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), turn)
+}
+
 /// The scene, poses, calibration and times of `params`.
 pub fn world(params: &SynthParams) -> SynthWorld {
     let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
@@ -103,7 +121,7 @@ pub fn world(params: &SynthParams) -> SynthWorld {
     let margin = params.lidar.max_range + 20.0;
     let scene = scene::street(&mut rng, -margin, length + margin);
     let world_from_lidar = (0..params.scans)
-        .map(|i| pose_at(step * i as f64, params.sensor_height))
+        .map(|i| pose_at_frame(params, i as f64))
         .collect();
     let times = (0..params.scans)
         .map(|i| {
@@ -205,9 +223,24 @@ pub fn write_sequence(
             .seed
             .wrapping_mul(1_000_003)
             .wrapping_add(frame as u64 + 1);
-        let scan = simulate(&world.scene, world_from_lidar, &params.lidar, seed);
+        let scan = if params.motion_distortion {
+            let at = |share: f64| pose_at_frame(params, frame as f64 + share);
+            simulate_moving(&world.scene, &at, &params.lidar, seed)
+        } else {
+            simulate(&world.scene, world_from_lidar, &params.lidar, seed)
+        };
         points += scan.points.len() as u64;
         write_scan_files(&velodyne, &truth, frame, &scan)?;
+        if params.motion_distortion {
+            let times = dir.join(kitti::POINT_TIMES_DIR);
+            std::fs::create_dir_all(&times).map_err(|e| Error::io(&times, e))?;
+            let seconds: Vec<u8> = scan
+                .sweep
+                .iter()
+                .flat_map(|s| ((*s as f64 / params.rate_hz) as f32).to_le_bytes())
+                .collect();
+            write_file(&times.join(format!("{frame:06}.bin")), &seconds)?;
+        }
         progress(frame + 1);
     }
     Ok(SynthSummary {
