@@ -182,3 +182,60 @@ fn plane_normal(points: &[Vector3<f64>]) -> Option<Vector3<f64>> {
     }
     None
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_nearest_point_is_found_across_voxel_faces() {
+        let mut map = LocalMap::new(1.0, 20);
+        map.add(&[Vector3::new(1.05, 0.5, 0.5), Vector3::new(3.0, 0.5, 0.5)]);
+        let found = map.nearest(&Vector3::new(0.95, 0.5, 0.5), 0.5).unwrap();
+        assert_eq!(found.point, Vector3::new(1.05, 0.5, 0.5));
+        assert!((found.distance2 - 0.01).abs() < 1e-12);
+        assert!(map.nearest(&Vector3::new(0.95, 0.5, 0.5), 0.05).is_none());
+        assert!(map.nearest(&Vector3::new(-2.0, 0.5, 0.5), 0.9).is_none());
+    }
+
+    #[test]
+    fn a_voxel_holds_few_points_and_none_close_together() {
+        let mut map = LocalMap::new(1.0, 4);
+        let points: Vec<_> = (0..10)
+            .map(|i| Vector3::new(0.05 + 0.09 * i as f64, 0.5, 0.5))
+            .collect();
+        map.add(&points);
+        // The minimum spacing is 1/√4 = 0.5 m: 0.05 and 0.59 only.
+        assert_eq!(map.len(), 2);
+        map.add(&[Vector3::new(0.5, 0.1, 0.9), Vector3::new(0.9, 0.9, 0.1)]);
+        assert_eq!(map.len(), 4);
+    }
+
+    #[test]
+    fn planes_and_level_lines_have_normals_poles_do_not() {
+        let wall: Vec<_> = (0..9)
+            .map(|i| Vector3::new(0.1 * (i % 3) as f64, 0.5, 0.1 * (i / 3) as f64))
+            .collect();
+        let n = plane_normal(&wall).unwrap();
+        assert!(n.y.abs() > 0.999, "{n}");
+        let ring: Vec<_> = (0..4)
+            .map(|i| Vector3::new(0.2 * i as f64, 0.01 * i as f64, -1.7))
+            .collect();
+        let n = plane_normal(&ring).unwrap();
+        assert!(n.z.abs() > 0.999, "{n}");
+        let pole: Vec<_> = (0..4)
+            .map(|i| Vector3::new(0.3, 0.3, 0.2 * i as f64))
+            .collect();
+        assert!(plane_normal(&pole).is_none());
+        assert!(plane_normal(&wall[..1]).is_none());
+    }
+
+    #[test]
+    fn far_voxels_are_dropped() {
+        let mut map = LocalMap::new(1.0, 20);
+        map.add(&[Vector3::new(0.5, 0.0, 0.0), Vector3::new(50.5, 0.0, 0.0)]);
+        map.keep_within(&Vector3::new(0.0, 0.0, 0.0), 10.0);
+        assert_eq!(map.len(), 1);
+        assert!(map.nearest(&Vector3::new(50.5, 0.0, 0.0), 1.0).is_none());
+    }
+}
