@@ -25,6 +25,8 @@ pub struct IcpLimits {
     pub max_iterations: usize,
     /// The fit has converged once a step moves less than this (its twist's norm).
     pub convergence: f64,
+    /// A matched point is close when its nearest map point is within this, metres.
+    pub close: f64,
 }
 
 /// What an alignment found.
@@ -34,6 +36,8 @@ pub struct Fit {
     pub pose: Isometry,
     /// Source points with a correspondence at the last step.
     pub matched: usize,
+    /// Of those, the ones within [`IcpLimits::close`] of their map point.
+    pub close: usize,
     /// Root mean square of the matched residuals at the last step, in metres.
     pub rms: f64,
     /// Gauss-Newton steps taken.
@@ -54,6 +58,7 @@ struct Sums {
     squares: f64,
     weights: f64,
     matched: usize,
+    close: usize,
 }
 
 impl Sums {
@@ -64,6 +69,7 @@ impl Sums {
             squares: 0.0,
             weights: 0.0,
             matched: 0,
+            close: 0,
         }
     }
 
@@ -73,6 +79,7 @@ impl Sums {
         self.squares += other.squares;
         self.weights += other.weights;
         self.matched += other.matched;
+        self.close += other.close;
         self
     }
 }
@@ -118,6 +125,7 @@ pub fn align(
     Fit {
         pose,
         matched: last.matched,
+        close: last.close,
         rms,
         iterations,
         converged,
@@ -128,6 +136,7 @@ pub fn align(
 /// The weighted normal equations of one step at `pose`.
 fn step_sums(source: &[Vector3<f64>], map: &LocalMap, pose: &Isometry, limits: &IcpLimits) -> Sums {
     let k = limits.kernel;
+    let close2 = limits.close * limits.close;
     source
         .par_chunks(CHUNK)
         .map(|chunk| {
@@ -164,6 +173,7 @@ fn step_sums(source: &[Vector3<f64>], map: &LocalMap, pose: &Isometry, limits: &
                 };
                 s.squares += r2;
                 s.matched += 1;
+                s.close += usize::from(near.distance2 < close2);
             }
             s
         })
@@ -207,6 +217,7 @@ mod tests {
             kernel: threshold / 9.0,
             max_iterations: 100,
             convergence: 1e-6,
+            close: 0.5,
         }
     }
 

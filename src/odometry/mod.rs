@@ -58,6 +58,10 @@ pub struct OdometryParams {
     /// A fit is bad when fewer than this share of the matched points found a correspondence.
     /// Default 0.3.
     pub min_matched_share: f64,
+    /// A fit is weak when fewer than this share of the matched points lie within half a voxel
+    /// of their map point: the turned guesses are then tried too, and the fit with the most
+    /// such points kept. Default 0.5.
+    pub min_close_share: f64,
     /// A fit is bad when its residual exceeds this many times the median of the last 20 good
     /// fits'. Default 3.
     pub max_residual_ratio: f64,
@@ -86,6 +90,7 @@ impl Default for OdometryParams {
             max_iterations: 500,
             convergence: 1e-4,
             min_matched_share: 0.3,
+            min_close_share: 0.5,
             max_residual_ratio: 3.0,
             min_points: 30,
             turn_guesses_deg: [15.0, 30.0, 45.0, 60.0, 75.0, 90.0]
@@ -296,6 +301,7 @@ impl Odometry {
             kernel: sigma / 3.0,
             max_iterations: self.params.max_iterations,
             convergence: self.params.convergence,
+            close: 0.5 * self.params.voxel,
         };
         let mut iterations = 0;
         let (mut fit, status) = self.fit(&source, &last_pose, &delta, &limits, &mut iterations);
@@ -405,12 +411,18 @@ impl Odometry {
     ) -> (Option<Fit>, Status) {
         let fit = icp::align(source, &self.map, &(last_pose * delta), limits);
         *iterations += fit.iterations;
-        match self.judge(&fit, source.len()) {
-            None => (Some(fit), Status::Matched),
-            Some(bad) => match self.turned(source, last_pose, delta, limits, iterations) {
-                Some((degrees, turned)) => (Some(turned), Status::Turned(degrees)),
-                None => (None, Status::Predicted(bad)),
-            },
+        let bad = self.judge(&fit, source.len());
+        let weak = (fit.close as f64) < self.params.min_close_share * source.len() as f64;
+        if bad.is_none() && !weak {
+            return (Some(fit), Status::Matched);
+        }
+        let turned = self
+            .turned(source, last_pose, delta, limits, iterations)
+            .filter(|(_, t)| bad.is_some() || t.close > fit.close);
+        match (turned, bad) {
+            (Some((degrees, turned)), _) => (Some(turned), Status::Turned(degrees)),
+            (None, None) => (Some(fit), Status::Matched),
+            (None, Some(bad)) => (None, Status::Predicted(bad)),
         }
     }
 
@@ -461,7 +473,10 @@ impl Odometry {
                 of,
             });
         }
-        if !fit.converged {
+        // A fit that ends going back and forth by more than the convergence limit is still
+        // good if it lies close to the map.
+        let close = fit.close as f64 >= p.min_close_share * of as f64;
+        if !fit.converged && !close {
             return Some(BadFit::NoConvergence {
                 iterations: fit.iterations,
             });
@@ -473,7 +488,7 @@ impl Odometry {
         })
     }
 
-    /// The best good fit from the prediction turned by each of the turn guesses, by matched
+    /// The best good fit from the prediction turned by each of the turn guesses, by close
     /// points and then residual.
     fn turned(
         &self,
@@ -501,7 +516,7 @@ impl Odometry {
             }
             let better = best
                 .as_ref()
-                .is_none_or(|(_, b)| (fit.matched, -fit.rms) > (b.matched, -b.rms));
+                .is_none_or(|(_, b)| (fit.close, -fit.rms) > (b.close, -b.rms));
             if better {
                 best = Some((degrees, fit));
             }
