@@ -19,10 +19,24 @@ pub fn voxel_of(p: &Vector3<f64>, size: f64) -> [i32; 3] {
 /// assert_eq!(kept, vec![points[0], points[2]]);
 /// ```
 pub fn first_per_voxel(points: &[Vector3<f64>], size: f64) -> Vec<Vector3<f64>> {
-    let mut seen = FxHashSet::with_capacity_and_hasher(points.len() / 4, Default::default());
-    points
-        .iter()
-        .filter(|p| seen.insert(voxel_of(p, size)))
-        .copied()
-        .collect()
+    Thinning::default().first_per_voxel(points, size)
+}
+
+/// [`first_per_voxel`] with its table kept from one scan to the next: a fresh one grows
+/// and rehashes as each scan fills it.
+#[derive(Debug, Clone, Default)]
+pub struct Thinning {
+    seen: FxHashSet<[i32; 3]>,
+}
+
+impl Thinning {
+    /// The first of `points` in each voxel of `size` metres, in their order.
+    pub fn first_per_voxel(&mut self, points: &[Vector3<f64>], size: f64) -> Vec<Vector3<f64>> {
+        self.seen.clear();
+        points
+            .iter()
+            .filter(|p| self.seen.insert(voxel_of(p, size)))
+            .copied()
+            .collect()
+    }
 }

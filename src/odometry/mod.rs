@@ -225,6 +225,7 @@ pub struct Odometry {
     /// The first scan's points and times as they came, until the motion that deskews it is
     /// known (at the second scan).
     first_raw: Option<(Vec<Point>, Vec<f32>)>,
+    thinning: downsample::Thinning,
 }
 
 impl Odometry {
@@ -242,6 +243,7 @@ impl Odometry {
             motion: None,
             recent_rms: VecDeque::with_capacity(RECENT),
             first_raw: None,
+            thinning: downsample::Thinning::default(),
         }
     }
 
@@ -377,9 +379,10 @@ impl Odometry {
     }
 
     /// The range filter and the two thinnings: the points for the map and those to match.
-    fn thin(&self, points: &[Point]) -> Result<(Points, Points), Skipped> {
+    fn thin(&mut self, points: &[Point]) -> Result<(Points, Points), Skipped> {
         let p = &self.params;
         let (min2, max2) = (p.min_range * p.min_range, p.max_range * p.max_range);
+        let (map_voxel, match_voxel, needed) = (0.5 * p.voxel, 1.5 * p.voxel, p.min_points);
         let kept: Vec<Vector3<f64>> = points
             .iter()
             .map(|q| Vector3::new(q[0] as f64, q[1] as f64, q[2] as f64))
@@ -388,12 +391,12 @@ impl Odometry {
                 r2.is_finite() && r2 >= min2 && r2 <= max2
             })
             .collect();
-        let frame = downsample::first_per_voxel(&kept, 0.5 * p.voxel);
-        let source = downsample::first_per_voxel(&frame, 1.5 * p.voxel);
-        if source.len() < p.min_points {
+        let frame = self.thinning.first_per_voxel(&kept, map_voxel);
+        let source = self.thinning.first_per_voxel(&frame, match_voxel);
+        if source.len() < needed {
             return Err(Skipped::TooFewPoints {
                 kept: source.len(),
-                needed: p.min_points,
+                needed,
             });
         }
         Ok((frame, source))
