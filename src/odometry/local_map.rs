@@ -75,9 +75,26 @@ impl LocalMap {
         }
         grown.sort_unstable();
         grown.dedup();
+        let mut around = Vec::new();
         for key in grown {
+            let Some(voxel) = self.voxels.get(&key) else {
+                continue;
+            };
+            let mut normal = plane_normal(&voxel.points);
+            if normal.is_none() && voxel.points.len() < 3 {
+                // Too few to tell: with the voxels above and below, for a surface that runs
+                // along a voxel boundary (the ground, most often).
+                around.clear();
+                around.extend_from_slice(&voxel.points);
+                for dz in [-1, 1] {
+                    if let Some(v) = self.voxels.get(&[key[0], key[1], key[2] + dz]) {
+                        around.extend_from_slice(&v.points);
+                    }
+                }
+                normal = plane_normal(&around);
+            }
             if let Some(voxel) = self.voxels.get_mut(&key) {
-                voxel.normal = plane_normal(&voxel.points);
+                voxel.normal = normal;
             }
         }
     }

@@ -297,7 +297,9 @@ impl Odometry {
         };
         let delta = predicted.map_or_else(Isometry::identity, |(d, _)| d);
         let prediction = last_pose * delta;
-        let sigma = self.threshold.sigma();
+        // Predictions better than the map's own spacing (TF's, with tf-init) would shrink the
+        // threshold below the distance between neighbouring map points.
+        let sigma = self.threshold.sigma().max(self.params.voxel / 6.0);
         let limits = IcpLimits {
             threshold: 3.0 * sigma,
             kernel: sigma / 3.0,

@@ -95,7 +95,12 @@ impl OdometryPoses {
             let axes: Vec<String> = estimate
                 .degenerate
                 .iter()
-                .map(|a| format!("({:.2}, {:.2}, {:.2})", a.x, a.y, a.z))
+                .map(|a| {
+                    // The axis either way round: the way its largest part is positive.
+                    let a = if a.amax() == -a.min() { -a } else { *a };
+                    let round = |v: f64| (v * 100.0).round() / 100.0 + 0.0;
+                    format!("({:.2}, {:.2}, {:.2})", round(a.x), round(a.y), round(a.z))
+                })
                 .collect();
             warning = Some(format!(
                 "{at}: the scene does not constrain the motion along {}; kept the prediction there",

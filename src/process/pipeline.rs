@@ -105,12 +105,7 @@ impl<'p> Run<'p> {
         let passthrough = Passthrough::new(reader, &mut log, &mut warnings)?;
         let resolution = params.mapper.resolution;
         let mut out = Outputs::new(log, &params.mapper.windows, pictures, resolution, observer)?;
-        let summary = reader.summary();
-        if summary
-            .channels
-            .values()
-            .any(|c| c.topic == names::TF_TOPIC)
-        {
+        if input_has_tf(reader.summary()) {
             out.keep_off_tf();
         }
         for w in &warnings {
@@ -481,6 +476,25 @@ impl<'p> Run<'p> {
             warnings: self.warnings,
         })
     }
+}
+
+/// Whether the input has messages on `/tf` (a channel without any, as `convert` writes for a
+/// sequence without poses, does not count; without statistics, a channel does).
+fn input_has_tf(summary: &mcap::Summary) -> bool {
+    summary
+        .channels
+        .values()
+        .filter(|c| c.topic == names::TF_TOPIC)
+        .any(|c| {
+            summary.stats.as_ref().is_none_or(|stats| {
+                stats
+                    .channel_message_counts
+                    .get(&c.id)
+                    .copied()
+                    .unwrap_or(0)
+                    > 0
+            })
+        })
 }
 
 /// Whether the map and trajectory are published after `scans` scans: at `every`, 2·`every`,
