@@ -5,6 +5,9 @@
 //! ```sh
 //! cargo bench --bench odometry -- DIR/velodyne OUT.txt
 //! ```
+//!
+//! Without arguments (as `cargo test --all-targets` runs it), it matches a small synthetic
+//! drive instead and fails unless the poses follow the truth.
 
 use std::io::Write;
 use std::time::Instant;
@@ -17,8 +20,7 @@ use scanmap::trajectory::{self, TrajectoryFormat};
 fn main() {
     let args: Vec<String> = std::env::args().filter(|a| a != "--bench").collect();
     let (Some(dir), Some(out)) = (args.get(1), args.get(2)) else {
-        eprintln!("usage: cargo bench --bench odometry -- DIR_OF_BIN OUT.txt");
-        std::process::exit(2);
+        return check_on_a_synthetic_drive();
     };
     let mut files: Vec<_> = std::fs::read_dir(dir)
         .expect("a folder of .bin scans")
@@ -49,4 +51,33 @@ fn main() {
         poses.len(),
         poses.len() as f64 / seconds
     );
+}
+
+/// Eight scans of a 16-beam synthetic drive: the last pose within 5 cm of the truth.
+fn check_on_a_synthetic_drive() {
+    use scanmap::synth::{self, LidarParams, SynthParams};
+    let params = SynthParams {
+        scans: 8,
+        lidar: LidarParams {
+            beams: 16,
+            azimuth_steps: 1000,
+            ..LidarParams::default()
+        },
+        ..SynthParams::default()
+    };
+    let world = synth::world(&params);
+    let mut odometry = Odometry::new(OdometryParams::default());
+    let mut last = Isometry::identity();
+    for (i, pose) in world.world_from_lidar.iter().enumerate() {
+        let mut points = synth::simulate(&world.scene, pose, &params.lidar, i as u64).points;
+        let stamp = (world.times[i] * 1e9) as u64;
+        last = odometry
+            .register(&mut points, &[], stamp, &Isometry::identity(), None)
+            .expect("a synthetic scan has points")
+            .pose;
+    }
+    let truth = world.world_from_lidar[0].inverse() * world.world_from_lidar[7];
+    let off = (last.translation.vector - truth.translation.vector).norm();
+    assert!(off < 0.05, "the last pose is {off} m from the truth");
+    println!("odometry bench check: the last of 8 poses {off:.3} m from the truth");
 }

@@ -366,3 +366,45 @@ fn on_real_kitti_scans_it_agrees_with_kiss_icp() {
     assert!(a.translation.vector.norm() > 15.0);
     assert!(a.rotation.angle_to(&b.rotation) < 0.5f64.to_radians());
 }
+
+#[cfg(feature = "rerun")]
+#[test]
+fn view_shows_the_odometry_path_beside_tf_and_not_twice_without_it() {
+    let Some(python) = python() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let rows = |log: &Path, name: &str| -> Value {
+        let rrd = dir.path().join(format!("{name}.rrd"));
+        run_ok(&["view", s(log), "--save", s(&rrd), "-q"]);
+        let rerun = rerun_cli(&python);
+        let out = run_python(&python, "rrd_rows.py", &[s(&rrd), rerun.to_str().unwrap()]);
+        serde_json::from_str::<Value>(&out).unwrap()["rows"].clone()
+    };
+    // TF's path and scan matching's: 12 scans, stretches of 10 → two of each.
+    let (_, log) = converted(dir.path(), "tf", (12, 32, 1000), &[]);
+    process(&log, &["--poses", "odometry"]);
+    let both = rows(&dir.path().join("out.mcap"), "both");
+    for path in ["world/trajectory", "world/odometry_path"] {
+        assert_eq!(
+            both[format!("{path}/recent LineStrips3D:strips")],
+            12,
+            "{both}"
+        );
+        assert_eq!(
+            both[format!("{path}/00001 LineStrips3D:strips")],
+            1,
+            "{both}"
+        );
+    }
+    // A bare log: the odometry is the only path, shown once.
+    let (_, bare) = bare_drive(&dir.path().join("bare"), 6, &[]);
+    process(&bare, &[]);
+    let one = rows(&bare.with_file_name("out.mcap"), "one");
+    assert_eq!(
+        one["world/trajectory/recent LineStrips3D:strips"], 6,
+        "{one}"
+    );
+    assert!(
+        one["world/odometry_path/recent LineStrips3D:strips"].is_null(),
+        "{one}"
+    );
+}

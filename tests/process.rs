@@ -8,7 +8,7 @@ use std::sync::OnceLock;
 
 use common::*;
 use scanmap::grid::{GridWindow, cell_of};
-use scanmap::math::isometry_from_row_major_3x4;
+use scanmap::math::{Isometry, Point3, isometry_from_row_major_3x4};
 use scanmap::ros2::{self, OccupancyGrid, Path as PathMsg, PointCloud2};
 use scanmap::synth::Scene;
 
@@ -116,7 +116,36 @@ fn registered_points_lie_within_a_millimetre_of_the_truth() {
 #[test]
 fn the_final_map_matches_the_scene() {
     let d = drive();
-    let output = messages(&d.processed);
+    assert_map_matches_the_scene(&d.processed, &d.seq, &Isometry::identity());
+}
+
+/// The same from poses that scan matching estimated, TF left aside: the map is then in `odom`,
+/// the first scan's sensor frame, which the truth places at its first pose.
+#[test]
+fn the_final_map_from_odometry_poses_matches_the_scene_as_well() {
+    let d = drive();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("odometry.mcap");
+    run_ok(&[
+        "process",
+        s(&d.converted),
+        "-o",
+        s(&out),
+        "-q",
+        "--poses",
+        "odometry",
+    ]);
+    let text = std::fs::read_to_string(d.seq.join("truth/world_from_lidar.txt")).unwrap();
+    let first = scanmap::kitti::parse_poses(&text, "truth".as_ref()).unwrap()[0];
+    assert_map_matches_the_scene(&out, &d.seq, &first);
+}
+
+/// Occupied cells lie on objects and objects get occupied cells (precision and recall ≥ 95%),
+/// free cells lie outside objects (≥ 99%), and cells with returns are known (≥ 95%), within
+/// 30 m of the true path. `world_from_map` places the map's frame in the scene.
+fn assert_map_matches_the_scene(processed: &Path, seq: &Path, world_from_map: &Isometry) {
+    let map_from_world = world_from_map.inverse();
+    let output = messages(processed);
     let maps = on(&output, "/scanmap/grid/map");
     let map: OccupancyGrid = ros2::cdr::decode(&maps.last().unwrap().2, "map").unwrap();
     let res = map.info.resolution as f64;
@@ -132,9 +161,14 @@ fn the_final_map_matches_the_scene() {
         height: map.info.height as usize,
     };
     let scene: Scene =
-        serde_json::from_slice(&std::fs::read(d.seq.join("truth/scene.json")).unwrap()).unwrap();
-    let path = truth_path(&d.seq);
-    let centre = |c: (i64, i64)| ((c.0 as f64 + 0.5) * res, (c.1 as f64 + 0.5) * res);
+        serde_json::from_slice(&std::fs::read(seq.join("truth/scene.json")).unwrap()).unwrap();
+    let path = truth_path(seq);
+    // A cell's centre, in the scene's frame.
+    let centre = |c: (i64, i64)| {
+        let p =
+            world_from_map * Point3::new((c.0 as f64 + 0.5) * res, (c.1 as f64 + 0.5) * res, 0.0);
+        (p.x, p.y)
+    };
     let near_path = |(x, y): (f64, f64)| path.iter().any(|p| (p[0] - x).hypot(p[1] - y) <= 30.0);
     let inside = |(x, y): (f64, f64)| scene.objects.iter().any(|o| o.footprint_contains(x, y));
     let near_object =
@@ -147,11 +181,12 @@ fn the_final_map_matches_the_scene() {
     let mut with_returns = std::collections::HashSet::new();
     let mut object_cells = std::collections::HashSet::new();
     for frame in 0..30 {
-        let truth = std::fs::read(d.seq.join(format!("truth/{frame:06}.bin"))).unwrap();
+        let truth = std::fs::read(seq.join(format!("truth/{frame:06}.bin"))).unwrap();
         for p in truth.chunks_exact(16) {
             let f = |i: usize| f32::from_le_bytes(p[i..i + 4].try_into().unwrap()) as f64;
             let label = u32::from_le_bytes(p[12..16].try_into().unwrap());
-            let c = cell_of(f(0), f(4), res);
+            let in_map = map_from_world * Point3::new(f(0), f(4), 0.0);
+            let c = cell_of(in_map.x, in_map.y, res);
             if !near_path(centre(c)) {
                 continue;
             }

@@ -357,12 +357,12 @@ impl<'p> Run<'p> {
             },
             pose: (&scan.world_from_sensor).into(),
         });
-        if let Some((frame, matched)) = &scan.matched {
-            self.out.odometry(&scan.at, &scan.world, frame, matched)?;
-        }
         let (registered, crc) = (prepared.registered?, prepared.registered_crc);
         self.out
             .scan(&scan.at, &scan.world, registered, crc, grids)?;
+        if let Some((frame, matched)) = &scan.matched {
+            self.out.odometry(&scan.at, &scan.world, frame, matched)?;
+        }
         for spent in self.out.log.take_returned() {
             self.buffers.recycle(spent);
         }

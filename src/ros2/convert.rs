@@ -31,6 +31,22 @@ impl From<&Isometry> for Pose {
     }
 }
 
+impl Pose {
+    /// The rigid transform; the rotation is normalised.
+    pub fn to_isometry(&self) -> Isometry {
+        let p = self.position;
+        Transform {
+            translation: Vector3 {
+                x: p.x,
+                y: p.y,
+                z: p.z,
+            },
+            rotation: self.orientation,
+        }
+        .to_isometry()
+    }
+}
+
 impl Transform {
     /// The rigid transform; the rotation is normalised (ROS quaternions are only nearly unit).
     pub fn to_isometry(&self) -> Isometry {

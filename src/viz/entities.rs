@@ -18,6 +18,9 @@ pub const SCAN_POINTS: &str = "world/scan";
 pub const TRAJECTORY: &str = "world/trajectory";
 /// The path since the last stretch, to the current pose.
 pub const TRAJECTORY_RECENT: &str = "world/trajectory/recent";
+/// The path scan matching estimated (`/scanmap/odometry`), when the log's TF gives another: in
+/// stretches like [`TRAJECTORY`], starting where TF's path starts.
+pub const ODOMETRY_PATH: &str = "world/odometry_path";
 /// Grids placed in the world, one entity per grid topic (`grid/scan`, `grid/window_5`, …).
 pub const GRIDS: &str = "world/grid";
 /// The voxel map cloud, one child entity per increment.
@@ -34,7 +37,12 @@ pub fn grid_entity(kind: GridKind) -> String {
 
 /// The entity of the `k`-th stretch of the path.
 pub fn trajectory_entity(k: usize) -> String {
-    format!("{TRAJECTORY}/{k:05}")
+    stretch_entity(TRAJECTORY, k)
+}
+
+/// The entity of the `k`-th stretch of the path at `path`.
+pub fn stretch_entity(path: &str, k: usize) -> String {
+    format!("{path}/{k:05}")
 }
 
 /// The entity of the `k`-th voxel map increment.
@@ -48,6 +56,8 @@ pub const POINT_RADIUS: f32 = 0.03;
 pub const MAP_POINT_RADIUS: f32 = 0.08;
 /// The path's colour (amber) and line radius, m.
 pub const TRAJECTORY_COLOR: [u8; 3] = [255, 176, 0];
+/// The odometry path's colour (cyan), beside TF's.
+pub const ODOMETRY_PATH_COLOR: [u8; 3] = [0, 200, 255];
 /// Radius of the path's line, m.
 pub const TRAJECTORY_RADIUS: f32 = 0.08;
 /// Length of the sensor's axes, m.

@@ -60,9 +60,9 @@ pub struct SceneLogger {
     rec: RecordingStream,
     file: Option<AtomicFile>,
     params: LoggerParams,
-    path: Vec<[f32; 3]>,
-    path_published: usize,
-    stretches: usize,
+    path: Stretches,
+    /// The path scan matching estimated, when the log has TF's too.
+    odometry_path: Stretches,
     increments: usize,
     ground: Option<f32>,
     framed: bool,
@@ -177,9 +177,8 @@ impl SceneLogger {
             rec,
             file,
             params,
-            path: Vec::new(),
-            path_published: 0,
-            stretches: 0,
+            path: Stretches::new(TRAJECTORY, TRAJECTORY_COLOR),
+            odometry_path: Stretches::new(ODOMETRY_PATH, ODOMETRY_PATH_COLOR),
             increments: 0,
             ground: None,
             framed: false,
@@ -262,23 +261,30 @@ impl SceneLogger {
         self.scans += 1;
         self.points += shown.len() as u64;
 
-        self.path
-            .push([sensor.x as f32, sensor.y as f32, sensor.z as f32]);
-        if self.path.len() - self.path_published >= TRAJECTORY_EVERY || self.path.len() == 1 {
-            self.publish_path()?;
+        let point = [sensor.x as f32, sensor.y as f32, sensor.z as f32];
+        for (entity, line) in self.path.push(point) {
+            self.log(&entity, &line)?;
         }
-        let recent = &self.path[self.path_published.saturating_sub(1)..];
-        self.log(TRAJECTORY_RECENT, &path_line(recent.to_vec()))
+        Ok(())
     }
 
-    /// Logs the path since the last stretch as a stretch of its own, which stays shown.
-    fn publish_path(&mut self) -> Result<()> {
-        let from = self.path_published.saturating_sub(1);
-        let stretch = self.path[from..].to_vec();
-        let entity = trajectory_entity(self.stretches);
-        self.stretches += 1;
-        self.path_published = self.path.len();
-        self.log(&entity, &path_line(stretch))
+    /// Logs the pose scan matching estimated for scan `index` (`world_from_sensor`, placed in
+    /// the world of TF's path), as a second path beside TF's.
+    pub fn odometry_pose(
+        &mut self,
+        index: usize,
+        stamp_ns: u64,
+        world_from_sensor: &Isometry,
+    ) -> Result<()> {
+        self.at(index, stamp_ns);
+        let t = world_from_sensor.translation.vector;
+        for (entity, line) in self
+            .odometry_path
+            .push([t.x as f32, t.y as f32, t.z as f32])
+        {
+            self.log(&entity, &line)?;
+        }
+        Ok(())
     }
 
     /// Logs a grid of `process` at scan `index`, placed in the world under the ground; the map
@@ -349,8 +355,10 @@ impl SceneLogger {
     /// Completes the recording: the whole path, flushed, and an `.rrd` moved into place.
     /// Returns the file written, if any.
     pub fn finish(mut self) -> Result<Option<PathBuf>> {
-        if self.path_published != self.path.len() {
-            self.publish_path()?;
+        for path in [&mut self.path, &mut self.odometry_path] {
+            if let Some((entity, line)) = path.rest() {
+                self.rec.log(entity, &line).map_err(viewer_error)?;
+            }
         }
         self.rec.flush_blocking().map_err(viewer_error)?;
         drop(self.rec);
@@ -365,12 +373,64 @@ impl SceneLogger {
     }
 }
 
-/// A stretch of the path, in the path's colour and width.
-fn path_line(points: Vec<[f32; 3]>) -> rerun::LineStrips3D {
-    let [r, g, b] = TRAJECTORY_COLOR;
-    rerun::LineStrips3D::new([points])
-        .with_colors([rerun::Color::from_rgb(r, g, b)])
-        .with_radii([TRAJECTORY_RADIUS])
+/// A path logged in stretches of [`TRAJECTORY_EVERY`] poses, each an entity of its own below
+/// `entity` that stays shown, and the stretch since the last one as `entity/recent`: the
+/// recording grows linearly with the log.
+struct Stretches {
+    entity: &'static str,
+    colour: [u8; 3],
+    points: Vec<[f32; 3]>,
+    published: usize,
+    stretches: usize,
+}
+
+impl Stretches {
+    fn new(entity: &'static str, colour: [u8; 3]) -> Self {
+        Stretches {
+            entity,
+            colour,
+            points: Vec::new(),
+            published: 0,
+            stretches: 0,
+        }
+    }
+
+    /// Adds a pose; returns what to log.
+    fn push(&mut self, point: [f32; 3]) -> Vec<(String, rerun::LineStrips3D)> {
+        self.points.push(point);
+        let mut out = Vec::new();
+        if self.points.len() - self.published >= TRAJECTORY_EVERY || self.points.len() == 1 {
+            out.extend(self.stretch());
+        }
+        let recent = &self.points[self.published.saturating_sub(1)..];
+        out.push((
+            format!("{}/recent", self.entity),
+            self.line(recent.to_vec()),
+        ));
+        out
+    }
+
+    /// The poses since the last stretch, as a stretch, if there are any.
+    fn rest(&mut self) -> Option<(String, rerun::LineStrips3D)> {
+        (self.published != self.points.len()).then(|| self.stretch())?
+    }
+
+    fn stretch(&mut self) -> Option<(String, rerun::LineStrips3D)> {
+        let from = self.published.saturating_sub(1);
+        let stretch = self.points[from..].to_vec();
+        let entity = stretch_entity(self.entity, self.stretches);
+        self.stretches += 1;
+        self.published = self.points.len();
+        Some((entity, self.line(stretch)))
+    }
+
+    /// A stretch in the path's colour and width.
+    fn line(&self, points: Vec<[f32; 3]>) -> rerun::LineStrips3D {
+        let [r, g, b] = self.colour;
+        rerun::LineStrips3D::new([points])
+            .with_colors([rerun::Color::from_rgb(r, g, b)])
+            .with_radii([TRAJECTORY_RADIUS])
+    }
 }
 
 fn transform(iso: &Isometry) -> rerun::Transform3D {

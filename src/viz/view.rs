@@ -16,7 +16,7 @@ use crate::input;
 use crate::mcap_io::{InputMessage, LogEvent, LogReader};
 use crate::names::{self, GridKind};
 use crate::register::register;
-use crate::ros2::{self, OccupancyGrid, PointCloud2, RosMessage};
+use crate::ros2::{self, OccupancyGrid, Odometry, PointCloud2, RosMessage};
 use crate::tf::{TfBuffer, TfParams};
 
 /// Threads reading and decompressing chunks ahead: logging leaves a core idle, and two keep
@@ -165,6 +165,7 @@ pub fn view(
     };
     let (mut unposed, mut grids) = (0, 0);
     let mut latest = (0usize, 0u64);
+    let mut world_from_odom = None;
     reader.for_each_read_ahead(READERS, |event| {
         let LogEvent::Message(message) = event else {
             return Ok(());
@@ -217,6 +218,25 @@ pub fn view(
                     ),
                     &mut warnings,
                 ),
+            }
+        } else if topic == names::ODOMETRY_TOPIC
+            && let Ok(odometry) = ros2::cdr::decode::<Odometry>(message.data, Odometry::TYPE_NAME)
+        {
+            // Scan matching's path beside TF's, when they are two: from where TF has the
+            // first scan it posed.
+            if odometry.header.frame_id != world {
+                let stamp = odometry.header.stamp.to_nanos();
+                let odom_from_sensor = odometry.pose.pose.to_isometry();
+                let sensor = odometry.child_frame_id.trim_start_matches('/');
+                if world_from_odom.is_none() {
+                    world_from_odom = tf
+                        .lookup(&world, sensor, stamp)
+                        .ok()
+                        .map(|world_from_sensor| world_from_sensor * odom_from_sensor.inverse());
+                }
+                if let Some(world_from_odom) = world_from_odom {
+                    logger.odometry_pose(latest.0, stamp, &(world_from_odom * odom_from_sensor))?;
+                }
             }
         } else if topic == names::MAP_POINTS_TOPIC
             && let Some(points) = cloud_points(&message, &mut |m| note(m, &mut warnings))
