@@ -398,8 +398,9 @@ impl Odometry {
                 r2.is_finite() && r2 >= min2 && r2 <= max2
             })
             .collect();
-        let frame = self.thinning.first_per_voxel(&kept, map_voxel);
-        let source = self.thinning.first_per_voxel(&frame, match_voxel);
+        let reach = self.params.max_range;
+        let frame = self.thinning.first_per_voxel(&kept, map_voxel, reach);
+        let source = self.thinning.first_per_voxel(&frame, match_voxel, reach);
         if source.len() < needed {
             return Err(Skipped::TooFewPoints {
                 kept: source.len(),
