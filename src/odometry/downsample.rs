@@ -56,7 +56,7 @@ impl Thinning {
     /// the points' coordinates for the most part (the range filter's).
     pub fn first_per_voxel(
         &mut self,
-        points: &[Vector3<f64>],
+        points: impl IntoIterator<Item = Vector3<f64>>,
         size: f64,
         reach: f64,
     ) -> Vec<Vector3<f64>> {
@@ -84,9 +84,9 @@ impl Thinning {
         }
         self.outside.clear();
         let half = cube.side / 2;
-        let mut kept = Vec::with_capacity(points.len() / 4);
+        let mut kept = Vec::new();
         for p in points {
-            let v = voxel_of(p, size);
+            let v = voxel_of(&p, size);
             let [i, j, k] = v.map(|c| c as i64 + half);
             let first = if (0..cube.side).contains(&i)
                 && (0..cube.side).contains(&j)
@@ -104,7 +104,7 @@ impl Thinning {
                 self.outside.insert(v)
             };
             if first {
-                kept.push(*p);
+                kept.push(p);
             }
         }
         kept
@@ -128,7 +128,7 @@ mod tests {
                 })
                 .collect();
             for size in [0.5, 1.5] {
-                let by_bits = thinning.first_per_voxel(&points, size, 20.0);
+                let by_bits = thinning.first_per_voxel(points.iter().copied(), size, 20.0);
                 let mut seen = FxHashSet::default();
                 let by_hash: Vec<_> = points
                     .iter()

@@ -390,17 +390,18 @@ impl Odometry {
         let p = &self.params;
         let (min2, max2) = (p.min_range * p.min_range, p.max_range * p.max_range);
         let (map_voxel, match_voxel, needed) = (0.5 * p.voxel, 1.5 * p.voxel, p.min_points);
-        let kept: Vec<Vector3<f64>> = points
+        let kept = points
             .iter()
             .map(|q| Vector3::new(q[0] as f64, q[1] as f64, q[2] as f64))
             .filter(|q| {
                 let r2 = q.norm_squared();
                 r2.is_finite() && r2 >= min2 && r2 <= max2
-            })
-            .collect();
+            });
         let reach = self.params.max_range;
-        let frame = self.thinning.first_per_voxel(&kept, map_voxel, reach);
-        let source = self.thinning.first_per_voxel(&frame, match_voxel, reach);
+        let frame = self.thinning.first_per_voxel(kept, map_voxel, reach);
+        let source = self
+            .thinning
+            .first_per_voxel(frame.iter().copied(), match_voxel, reach);
         if source.len() < needed {
             return Err(Skipped::TooFewPoints {
                 kept: source.len(),
