@@ -54,7 +54,7 @@ mod tests {
             }
         }
         let mut map = LocalMap::new(1.0, 20);
-        map.add(&points);
+        map.add(points.iter().copied());
         map
     }
 

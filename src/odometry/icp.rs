@@ -225,7 +225,7 @@ mod tests {
     fn a_small_offset_is_recovered() {
         let points = room();
         let mut map = LocalMap::new(1.0, 20);
-        map.add(&points);
+        map.add(points.iter().copied());
         let truth = Isometry::from_parts(
             nalgebra::Translation3::new(0.3, -0.2, 0.05),
             UnitQuaternion::from_euler_angles(0.01, -0.005, 0.04),

@@ -59,9 +59,10 @@ impl LocalMap {
     }
 
     /// Adds world-frame points, where their voxel has room and no point close by.
-    pub fn add(&mut self, points: &[Vector3<f64>]) {
+    pub fn add(&mut self, points: impl IntoIterator<Item = Vector3<f64>>) {
         let mut grown = Vec::new();
         for p in points {
+            let p = &p;
             let key = voxel_of(p, self.voxel);
             let held = &mut self.voxels.entry(key).or_default().points;
             if held.len() < self.max_points
@@ -207,7 +208,7 @@ mod tests {
     #[test]
     fn the_nearest_point_is_found_across_voxel_faces() {
         let mut map = LocalMap::new(1.0, 20);
-        map.add(&[Vector3::new(1.05, 0.5, 0.5), Vector3::new(3.0, 0.5, 0.5)]);
+        map.add([Vector3::new(1.05, 0.5, 0.5), Vector3::new(3.0, 0.5, 0.5)]);
         let found = map.nearest(&Vector3::new(0.95, 0.5, 0.5), 0.5).unwrap();
         assert_eq!(found.point, Vector3::new(1.05, 0.5, 0.5));
         assert!((found.distance2 - 0.01).abs() < 1e-12);
@@ -221,10 +222,10 @@ mod tests {
         let points: Vec<_> = (0..10)
             .map(|i| Vector3::new(0.05 + 0.09 * i as f64, 0.5, 0.5))
             .collect();
-        map.add(&points);
+        map.add(points.iter().copied());
         // The minimum spacing is 1/√4 = 0.5 m: 0.05 and 0.59 only.
         assert_eq!(map.len(), 2);
-        map.add(&[Vector3::new(0.5, 0.1, 0.9), Vector3::new(0.9, 0.9, 0.1)]);
+        map.add([Vector3::new(0.5, 0.1, 0.9), Vector3::new(0.9, 0.9, 0.1)]);
         assert_eq!(map.len(), 4);
     }
 
@@ -250,7 +251,7 @@ mod tests {
     #[test]
     fn far_voxels_are_dropped() {
         let mut map = LocalMap::new(1.0, 20);
-        map.add(&[Vector3::new(0.5, 0.0, 0.0), Vector3::new(50.5, 0.0, 0.0)]);
+        map.add([Vector3::new(0.5, 0.0, 0.0), Vector3::new(50.5, 0.0, 0.0)]);
         map.keep_within(&Vector3::new(0.0, 0.0, 0.0), 10.0);
         assert_eq!(map.len(), 1);
         assert!(map.nearest(&Vector3::new(50.5, 0.0, 0.0), 1.0).is_none());

@@ -226,6 +226,7 @@ pub struct Odometry {
     /// known (at the second scan).
     first_raw: Option<(Vec<Point>, Vec<f32>)>,
     thinning: downsample::Thinning,
+    raw: Vec<Point>,
 }
 
 impl Odometry {
@@ -244,6 +245,7 @@ impl Odometry {
             recent_rms: VecDeque::with_capacity(RECENT),
             first_raw: None,
             thinning: downsample::Thinning::default(),
+            raw: Vec::new(),
         }
     }
 
@@ -276,7 +278,10 @@ impl Odometry {
         let deskewing = self.params.deskew && !times.is_empty() && times.len() == points.len();
         let raw = match predicted {
             Some((motion, dt)) if deskewing && dt > 0.0 => {
-                let raw = points.to_vec();
+                // The points as they came, in a buffer kept between scans.
+                let mut raw = std::mem::take(&mut self.raw);
+                raw.clear();
+                raw.extend_from_slice(points);
                 deskew::deskew(points, times, &motion, dt);
                 Some((raw, dt))
             }
@@ -373,6 +378,9 @@ impl Odometry {
             self.motion = Some((moved, dt));
         }
         self.take(stamp_ns, pose, &frame);
+        if let Some((raw, _)) = raw {
+            self.raw = raw;
+        }
         Ok(Estimate {
             pose,
             status,
@@ -544,11 +552,10 @@ impl Odometry {
     }
 
     fn add_to_map(&mut self, pose: &Isometry, frame: &[Vector3<f64>]) {
-        let world: Vec<_> = frame
+        let world = frame
             .iter()
-            .map(|q| (pose * nalgebra::Point3::from(*q)).coords)
-            .collect();
-        self.map.add(&world);
+            .map(|q| (pose * nalgebra::Point3::from(*q)).coords);
+        self.map.add(world);
     }
 }
 
