@@ -249,11 +249,6 @@ impl Odometry {
         }
     }
 
-    /// Points the local map holds.
-    pub fn map_len(&self) -> usize {
-        self.map.len()
-    }
-
     /// The parameters.
     pub fn params(&self) -> &OdometryParams {
         &self.params
