@@ -184,29 +184,61 @@ impl TiledMap {
         (cold, self.tiles.len())
     }
 
-    /// The known cells' bounding window and its cells, or `None` before any update.
-    pub fn grid(&self) -> Option<(GridWindow, Vec<i8>)> {
+    /// The known cells' bounding window, or `None` before any update.
+    pub fn window(&self) -> Option<GridWindow> {
         let (lo, hi) = self.bounds?;
-        let window = GridWindow::spanning(lo, hi, self.resolution);
-        let mut cells = vec![UNKNOWN; window.len()];
-        // A cell's value depends on its stored value only: compute each distinct one once.
-        let mut memo: FxHashMap<i16, i8> = FxHashMap::default();
-        for (&(ti, tj), tile) in &self.tiles {
-            for (offset, &v) in tile.values().iter().enumerate() {
-                if v == NEVER {
+        Some(GridWindow::spanning(lo, hi, self.resolution))
+    }
+
+    /// The cells of `window` in row-major order, handed to `out` a band of rows (a tile's
+    /// height) at a time: a map far larger than a chunk is never held whole.
+    pub fn cells(
+        &self,
+        window: &GridWindow,
+        out: &mut dyn FnMut(&[i8]) -> std::io::Result<()>,
+    ) -> std::io::Result<()> {
+        // A cell's value depends on its stored value only, clamped to `min..=max`.
+        let table: Vec<i8> = (self.min..=self.max)
+            .map(|v| LogOdds::to_cell(v as f32 / SCALE))
+            .collect();
+        let (i0, j0) = window.origin;
+        let (i1, j1) = (i0 + window.width as i64 - 1, j0 + window.height as i64 - 1);
+        let mut band = Vec::with_capacity(window.width * TILE as usize);
+        for tj in j0.div_euclid(TILE)..=j1.div_euclid(TILE) {
+            let (bj0, bj1) = ((tj * TILE).max(j0), (tj * TILE + TILE - 1).min(j1));
+            band.clear();
+            band.resize((bj1 - bj0 + 1) as usize * window.width, UNKNOWN);
+            for ti in i0.div_euclid(TILE)..=i1.div_euclid(TILE) {
+                let Some(tile) = self.tiles.get(&(ti, tj)) else {
                     continue;
-                }
-                let cell = (
-                    ti * TILE + offset as i64 % TILE,
-                    tj * TILE + offset as i64 / TILE,
-                );
-                if let Some(k) = window.index(cell) {
-                    cells[k] = *memo
-                        .entry(v)
-                        .or_insert_with(|| LogOdds::to_cell(v as f32 / SCALE));
+                };
+                let values = tile.values();
+                let (bi0, bi1) = ((ti * TILE).max(i0), (ti * TILE + TILE - 1).min(i1));
+                for j in bj0..=bj1 {
+                    let from = ((j - tj * TILE) * TILE + (bi0 - ti * TILE)) as usize;
+                    let to = (j - bj0) as usize * window.width + (bi0 - i0) as usize;
+                    let run = (bi1 - bi0 + 1) as usize;
+                    for (cell, &v) in band[to..to + run].iter_mut().zip(&values[from..from + run]) {
+                        if v != NEVER {
+                            *cell = table[(v as i32 - self.min) as usize];
+                        }
+                    }
                 }
             }
+            out(&band)?;
         }
+        Ok(())
+    }
+
+    /// The known cells' bounding window and its cells, or `None` before any update.
+    pub fn grid(&self) -> Option<(GridWindow, Vec<i8>)> {
+        let window = self.window()?;
+        let mut cells = Vec::with_capacity(window.len());
+        self.cells(&window, &mut |band| {
+            cells.extend_from_slice(band);
+            Ok(())
+        })
+        .expect("gathering cells in memory cannot fail");
         Some((window, cells))
     }
 }

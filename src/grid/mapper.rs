@@ -197,16 +197,41 @@ impl Mapper {
         }
     }
 
-    /// The cumulative map over everything seen, or `None` before the first scan.
-    pub fn map(&self) -> Option<(GridWindow, Vec<i8>)> {
+    /// The cumulative map's window, or `None` before the first scan.
+    pub fn map_window(&self) -> Option<GridWindow> {
         match &self.state {
-            State::Raycast { map, .. } => map.grid(),
+            State::Raycast { map, .. } => map.window(),
             State::HeightCount { map, .. } => {
                 let (lo, hi) = map.bounds()?;
-                let window = GridWindow::spanning(lo, hi, self.params.resolution);
-                let cells = map.grid(&window, self.params.height_count.min_bins_combined);
-                Some((window, cells))
+                Some(GridWindow::spanning(lo, hi, self.params.resolution))
             }
         }
+    }
+
+    /// The cumulative map's cells on `window` (its [`map_window`](Self::map_window)), in
+    /// row-major order, handed to `out` in bands of rows.
+    pub fn map_cells(
+        &self,
+        window: &GridWindow,
+        out: &mut dyn FnMut(&[i8]) -> std::io::Result<()>,
+    ) -> std::io::Result<()> {
+        match &self.state {
+            State::Raycast { map, .. } => map.cells(window, out),
+            State::HeightCount { map, .. } => {
+                out(&map.grid(window, self.params.height_count.min_bins_combined))
+            }
+        }
+    }
+
+    /// The cumulative map over everything seen, or `None` before the first scan.
+    pub fn map(&self) -> Option<(GridWindow, Vec<i8>)> {
+        let window = self.map_window()?;
+        let mut cells = Vec::with_capacity(window.len());
+        self.map_cells(&window, &mut |band| {
+            cells.extend_from_slice(band);
+            Ok(())
+        })
+        .expect("gathering cells in memory cannot fail");
+        Some((window, cells))
     }
 }

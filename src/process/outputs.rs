@@ -9,7 +9,7 @@ use super::odometry_poses::Matched;
 use super::pictures::PictureDir;
 use crate::error::Result;
 use crate::grid::GridWindow;
-use crate::grid::mapper::ScanGrids;
+use crate::grid::mapper::{Mapper, ScanGrids};
 use crate::math::Isometry;
 use crate::mcap_io::LogWriter;
 use crate::names::{self, GridKind};
@@ -178,18 +178,38 @@ impl<'p> Outputs<'p> {
         at: &ScanTime,
         world: &str,
         window: &GridWindow,
-        cells: Vec<i8>,
+        cells: &[i8],
     ) -> Result<()> {
         if let Some(pictures) = &mut self.pictures {
-            pictures.grid(&picture_name(kind, at.index), window, &cells)?;
+            pictures.grid(&picture_name(kind, at.index), window, cells)?;
         }
         if let Some(observer) = self.observer.as_deref_mut() {
-            observer.grid(at.index, at.stamp.to_nanos(), kind, window, &cells)?;
+            observer.grid(at.index, at.stamp.to_nanos(), kind, window, cells)?;
         }
-        let grid: OccupancyGrid = window.to_message(cells, world, at.stamp);
-        let data = ros2::cdr::encode_with_capacity(&grid, grid.data.len() + 256)?;
-        self.log
-            .write(self.channels.grids[&kind], at.log_time, &data)?;
+        self.write_grid(kind, at, world, window, &mut |out| out(cells))
+    }
+
+    /// Writes a grid message of `window`, whose cells `cells` hands over in row-major bands:
+    /// encoded as they come, never copied whole.
+    fn write_grid(
+        &mut self,
+        kind: GridKind,
+        at: &ScanTime,
+        world: &str,
+        window: &GridWindow,
+        cells: &mut dyn FnMut(&mut dyn FnMut(&[i8]) -> std::io::Result<()>) -> std::io::Result<()>,
+    ) -> Result<()> {
+        let head = grid_head(window, world, at.stamp)?;
+        let channel = self.channels.grids[&kind];
+        self.log.write_with(
+            channel,
+            at.log_time,
+            head.len() + window.len(),
+            &mut |out| {
+                out.write_all(&head)?;
+                cells(&mut |band| out.write_all(bytemuck::cast_slice(band)))
+            },
+        )?;
         self.added += 1;
         Ok(())
     }
@@ -208,9 +228,9 @@ impl<'p> Outputs<'p> {
             .write_owned(self.channels.points_world, at.log_time, registered, crc)?;
         self.added += 1;
         let (window, cells) = grids.scan;
-        self.grid(GridKind::Scan, at, world, &window, cells)?;
+        self.grid(GridKind::Scan, at, world, &window, &cells)?;
         for (n, cells) in grids.windows {
-            self.grid(GridKind::Window(n), at, world, &window, cells)?;
+            self.grid(GridKind::Window(n), at, world, &window, &cells)?;
         }
         Ok(())
     }
@@ -236,11 +256,19 @@ impl<'p> Outputs<'p> {
         &mut self,
         at: &ScanTime,
         world: &str,
-        map: Option<(GridWindow, Vec<i8>)>,
+        mapper: &Mapper,
         trajectory: &[PoseStamped],
     ) -> Result<()> {
-        if let Some((window, cells)) = map {
-            self.grid(GridKind::Map, at, world, &window, cells)?;
+        if let Some(window) = mapper.map_window() {
+            if self.pictures.is_some() || self.observer.is_some() {
+                let (_, cells) = mapper.map().expect("a map with a window has cells");
+                self.grid(GridKind::Map, at, world, &window, &cells)?;
+            } else {
+                // The largest message of a long drive: made as it is written.
+                self.write_grid(GridKind::Map, at, world, &window, &mut |out| {
+                    mapper.map_cells(&window, out)
+                })?;
+            }
         }
         let path = PathMsg {
             header: Header {
@@ -276,6 +304,17 @@ impl<'p> Outputs<'p> {
     }
 }
 
+/// The CDR encoding of an `OccupancyGrid` of `window` up to its cells: it ends with their
+/// count.
+fn grid_head(window: &GridWindow, world: &str, stamp: Time) -> Result<Vec<u8>> {
+    let mut head = ros2::cdr::encode(&window.to_message(Vec::new(), world, stamp))?;
+    // An empty sequence ends the encoding with its count, aligned, and nothing after.
+    head.truncate(head.len() - 4);
+    let count = u32::try_from(window.len()).expect("a grid's cells are counted in 32 bits");
+    head.extend_from_slice(&count.to_le_bytes());
+    Ok(head)
+}
+
 /// A picture file name for a grid and scan: the window of 5 at scan 12 →
 /// `grid_window_5_000012`.
 fn picture_name(kind: GridKind, scan: usize) -> String {
@@ -285,6 +324,22 @@ fn picture_name(kind: GridKind, scan: usize) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_grid_head_and_its_cells_are_the_encoded_message() {
+        let stamp = Time {
+            sec: 12,
+            nanosec: 345,
+        };
+        for (width, world) in [(1, "odom"), (7, "world"), (400, "a_longer_frame_name")] {
+            let window = GridWindow::spanning((-3, 5), (width - 4, 9), 0.2);
+            let cells: Vec<i8> = (0..window.len()).map(|k| (k % 101) as i8).collect();
+            let mut pieces = grid_head(&window, world, stamp).unwrap();
+            pieces.extend(cells.iter().map(|&c| c as u8));
+            let whole = ros2::cdr::encode(&window.to_message(cells, world, stamp)).unwrap();
+            assert_eq!(pieces, whole, "{width} × 5 in {world}");
+        }
+    }
 
     #[test]
     fn picture_names_follow_topics() {

@@ -384,7 +384,7 @@ impl<'p> Run<'p> {
     /// Publishes the map and the trajectory so far at the time of scan `at`.
     fn publish_map(&mut self, at: &ScanTime, world: &str) -> Result<()> {
         self.map_published_at = self.counts.scans;
-        self.out.map(at, world, self.mapper.map(), &self.trajectory)
+        self.out.map(at, world, &self.mapper, &self.trajectory)
     }
 
     fn voxels_stopped(&self) -> Error {

@@ -21,10 +21,12 @@ use crate::ros2::{self, RosMessage, schema};
 use records_bytes::{body, push_record, schema_record};
 use seal::{Body, OpenChunk, SealedChunk, seal};
 use sink::Sink;
+use stream::StreamedChunk;
 
 mod records_bytes;
 mod seal;
 mod sink;
+mod stream;
 mod summary;
 #[cfg(test)]
 mod tests;
@@ -364,6 +366,71 @@ impl LogWriter {
             crc,
         });
         Ok(())
+    }
+
+    /// Writes one message of `len` bytes, as [`write`](Self::write), that `fill` writes piece
+    /// by piece. A compressed message larger than a chunk is compressed as `fill` makes it,
+    /// in a chunk of its own, and never held whole: the cumulative map of a long drive.
+    pub fn write_with(
+        &mut self,
+        channel_id: u16,
+        time_ns: u64,
+        len: usize,
+        fill: &mut dyn FnMut(&mut dyn Write) -> std::io::Result<()>,
+    ) -> Result<()> {
+        let record_len = 9 + 22 + len as u64;
+        if self.params.compression == Compression::None
+            || self.pending.len() as u64 + record_len <= self.params.chunk_size
+        {
+            let sequence = self.next_sequence(channel_id);
+            self.begin_message(channel_id, sequence, time_ns, time_ns, len)?;
+            let start = self.chunk.records.len();
+            fill(&mut self.chunk.records).map_err(|e| self.io_error(e))?;
+            let written = self.chunk.records.len() - start;
+            assert_eq!(
+                written, len,
+                "a message promised {len} bytes and gave {written}"
+            );
+            return Ok(());
+        }
+        assert!(
+            self.channels.contains_key(&channel_id),
+            "channel {channel_id} was not added with add_channel"
+        );
+        // Behind every chunk before it, in order.
+        self.seal_chunk()?;
+        while !self.in_flight.is_empty() {
+            self.write_oldest()?;
+        }
+        let sequence = self.next_sequence(channel_id);
+        // Schemas and channels not yet written go first, as in any chunk.
+        let mut head = std::mem::take(&mut self.pending);
+        let offset = head.len() as u64;
+        head.push(op::MESSAGE);
+        head.extend_from_slice(&(22 + len as u64).to_le_bytes());
+        head.extend_from_slice(&channel_id.to_le_bytes());
+        head.extend_from_slice(&sequence.to_le_bytes());
+        head.extend_from_slice(&time_ns.to_le_bytes());
+        head.extend_from_slice(&time_ns.to_le_bytes());
+        let size = head.len() as u64 + len as u64;
+        let (compression, level) = (self.params.compression, self.params.compression_level);
+        let sealed = (|| {
+            let mut chunk = StreamedChunk::new(compression, level, size)?;
+            chunk.write_all(&head)?;
+            fill(&mut chunk)?;
+            let entry = MessageIndexEntry {
+                log_time: time_ns,
+                offset,
+            };
+            chunk.seal(
+                (time_ns, time_ns),
+                BTreeMap::from([(channel_id, vec![entry])]),
+            )
+        })()
+        .map_err(|e| self.io_error(e))?;
+        self.bounds = Some(widen(self.bounds, time_ns));
+        *self.message_counts.entry(channel_id).or_insert(0) += 1;
+        self.write_chunk(sealed).map_err(|e| self.io_error(e))
     }
 
     /// Whether chunks are stored uncompressed: [`write_owned`](Self::write_owned) then takes a

@@ -87,13 +87,24 @@ thread_local! {
 /// levels, in less time (docs/mcap.md). Level 1 stays zstd's, the fastest (`process`'s
 /// default, for topics it can make again). The output is plain zstd.
 pub(crate) fn zstd_compressor(level: i32) -> std::io::Result<zstd::bulk::Compressor<'static>> {
-    use zstd::zstd_safe::{CParameter, Strategy};
     let mut compressor = zstd::bulk::Compressor::new(level)?;
-    if (2..=3).contains(&level) {
-        compressor.set_parameter(CParameter::Strategy(Strategy::ZSTD_fast))?;
-        compressor.set_parameter(CParameter::MinMatch(5))?;
+    for parameter in zstd_compressor_params(level) {
+        compressor.set_parameter(parameter)?;
     }
     Ok(compressor)
+}
+
+/// The parameters [`zstd_compressor`] sets beyond the level.
+pub(super) fn zstd_compressor_params(level: i32) -> Vec<zstd::zstd_safe::CParameter> {
+    use zstd::zstd_safe::{CParameter, Strategy};
+    if (2..=3).contains(&level) {
+        vec![
+            CParameter::Strategy(Strategy::ZSTD_fast),
+            CParameter::MinMatch(5),
+        ]
+    } else {
+        Vec::new()
+    }
 }
 
 /// Compresses `records` into `out` (emptied first).

@@ -233,3 +233,128 @@ fn an_unfinished_log_leaves_no_file() {
     drop(log);
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
 }
+
+/// Writes messages of 10 to 5000 bytes through `write_with`, in pieces of 7 bytes, into
+/// chunks of 1 KiB, after schemas and channels added in between.
+fn write_pieces(path: &Path, compression: Compression) -> Vec<(u16, u64, Vec<u8>)> {
+    let params = WriterParams {
+        compression,
+        chunk_size: 1 << 10,
+        ..Default::default()
+    };
+    let mut log = LogWriter::create(path, &params).unwrap();
+    let a = log.add_channel::<TFMessage>("/a").unwrap();
+    let mut written = Vec::new();
+    for i in 0..40u64 {
+        let channel = if i == 20 {
+            // A channel added just before a large message goes in its chunk.
+            log.add_channel::<PoseStamped>("/b").unwrap()
+        } else {
+            a
+        };
+        let len = [10, 5000, 900, 3000][i as usize % 4] + i as usize;
+        let data: Vec<u8> = (0..len).map(|j| (i as usize * 31 + j * j) as u8).collect();
+        log.write_with(channel, 100 + i, len, &mut |out| {
+            data.chunks(7).try_for_each(|piece| out.write_all(piece))
+        })
+        .unwrap();
+        written.push((channel, 100 + i, data));
+    }
+    log.finish().unwrap();
+    written
+}
+
+#[test]
+fn messages_made_piece_by_piece_read_back_whole_in_any_compression() {
+    let dir = tempfile::tempdir().unwrap();
+    for compression in [Compression::Zstd, Compression::Lz4, Compression::None] {
+        let path = dir.path().join(format!("{compression:?}.mcap"));
+        let written = write_pieces(&path, compression);
+        let bytes = std::fs::read(&path).unwrap();
+        let linear: Vec<_> = mcap::MessageStream::new(&bytes)
+            .unwrap()
+            .map(|m| {
+                let m = m.unwrap();
+                (m.channel.id, m.log_time, m.data.into_owned())
+            })
+            .collect();
+        assert_eq!(linear, written, "{compression:?}");
+        let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+        assert_eq!(summary.stats.as_ref().unwrap().message_count, 40);
+        let mut found = 0;
+        for chunk in &summary.chunk_indexes {
+            assert_eq!(chunk.compression, compression.record_name());
+            for (_, entries) in summary.read_message_indexes(&bytes, chunk).unwrap() {
+                for entry in entries {
+                    let m = summary.seek_message(&bytes, chunk, &entry).unwrap();
+                    assert_eq!(written[(m.log_time - 100) as usize].2, *m.data);
+                    found += 1;
+                }
+            }
+        }
+        assert_eq!(found, 40, "{compression:?}");
+        let footer = mcap::read::footer(&bytes).unwrap();
+        let data_end = footer.summary_start as usize - 13;
+        let data_crc = u32::from_le_bytes(bytes[data_end + 9..data_end + 13].try_into().unwrap());
+        assert_eq!(
+            data_crc,
+            crc32fast::hash(&bytes[..data_end]),
+            "{compression:?}"
+        );
+    }
+}
+
+#[test]
+fn a_message_made_piece_by_piece_is_never_whole_in_the_chunk() {
+    // The large messages have chunks of their own, holding each one message.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("big.mcap");
+    write_pieces(&path, Compression::Zstd);
+    let bytes = std::fs::read(&path).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let mut alone = 0;
+    for chunk in &summary.chunk_indexes {
+        let entries: Vec<_> = summary
+            .read_message_indexes(&bytes, chunk)
+            .unwrap()
+            .into_values()
+            .flatten()
+            .collect();
+        let sizes: Vec<usize> = entries
+            .iter()
+            .map(|e| summary.seek_message(&bytes, chunk, e).unwrap().data.len())
+            .collect();
+        if sizes.iter().any(|&n| n > 1 << 10) {
+            assert_eq!(
+                sizes.len(),
+                1,
+                "a large message shares its chunk: {sizes:?}"
+            );
+            alone += 1;
+        }
+    }
+    assert_eq!(alone, 20, "5000- and 3000-byte messages");
+}
+
+#[test]
+fn small_messages_made_piece_by_piece_are_the_bytes_of_whole_ones() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut logs = Vec::new();
+    for pieces in [false, true] {
+        let path = dir.path().join(format!("{pieces}.mcap"));
+        let mut log = LogWriter::create(&path, &WriterParams::default()).unwrap();
+        let a = log.add_channel::<TFMessage>("/a").unwrap();
+        for i in 0..50u64 {
+            let data = vec![i as u8; 1000 + i as usize];
+            if pieces {
+                log.write_with(a, i, data.len(), &mut |out| out.write_all(&data))
+                    .unwrap();
+            } else {
+                log.write(a, i, &data).unwrap();
+            }
+        }
+        log.finish().unwrap();
+        logs.push(std::fs::read(&path).unwrap());
+    }
+    assert_eq!(logs[0], logs[1]);
+}
