@@ -192,11 +192,7 @@ impl TiledMap {
 
     /// The cells of `window` in row-major order, handed to `out` a band of rows (a tile's
     /// height) at a time: a map far larger than a chunk is never held whole.
-    pub fn cells(
-        &self,
-        window: &GridWindow,
-        out: &mut dyn FnMut(&[i8]) -> std::io::Result<()>,
-    ) -> std::io::Result<()> {
+    pub fn cells(&self, window: &GridWindow, out: &mut super::Bands<'_>) -> std::io::Result<()> {
         // A cell's value depends on its stored value only, clamped to `min..=max`.
         let table: Vec<i8> = (self.min..=self.max)
             .map(|v| LogOdds::to_cell(v as f32 / SCALE))

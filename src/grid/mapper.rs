@@ -213,7 +213,7 @@ impl Mapper {
     pub fn map_cells(
         &self,
         window: &GridWindow,
-        out: &mut dyn FnMut(&[i8]) -> std::io::Result<()>,
+        out: &mut super::Bands<'_>,
     ) -> std::io::Result<()> {
         match &self.state {
             State::Raycast { map, .. } => map.cells(window, out),

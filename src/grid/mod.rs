@@ -22,6 +22,9 @@ pub const FREE: i8 = 0;
 /// Cell value of certainly occupied space.
 pub const OCCUPIED: i8 = 100;
 
+/// Where a grid's cells go, in row-major bands of rows: a large map is never held whole.
+pub type Bands<'a> = dyn FnMut(&[i8]) -> std::io::Result<()> + 'a;
+
 /// A cell of the world lattice: cell `(i, j)` covers `[i·r, (i+1)·r) × [j·r, (j+1)·r)`.
 pub type Cell = (i64, i64);
 

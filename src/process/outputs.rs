@@ -8,8 +8,8 @@ use super::Observer;
 use super::odometry_poses::Matched;
 use super::pictures::PictureDir;
 use crate::error::Result;
-use crate::grid::GridWindow;
 use crate::grid::mapper::{Mapper, ScanGrids};
+use crate::grid::{Bands, GridWindow};
 use crate::math::Isometry;
 use crate::mcap_io::LogWriter;
 use crate::names::{self, GridKind};
@@ -197,7 +197,7 @@ impl<'p> Outputs<'p> {
         at: &ScanTime,
         world: &str,
         window: &GridWindow,
-        cells: &mut dyn FnMut(&mut dyn FnMut(&[i8]) -> std::io::Result<()>) -> std::io::Result<()>,
+        cells: &mut dyn FnMut(&mut Bands<'_>) -> std::io::Result<()>,
     ) -> Result<()> {
         let head = grid_head(window, world, at.stamp)?;
         let channel = self.channels.grids[&kind];
