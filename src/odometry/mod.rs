@@ -314,15 +314,46 @@ impl Odometry {
         };
         let mut iterations = 0;
         let (mut fit, status) = self.fit(&source, &last_pose, &delta, &limits, &mut iterations);
+        // While σ is the initial guess (no prediction judged yet), the wide threshold pairs
+        // points with far neighbours and the fit lands off by centimetres; converged from it,
+        // it is refined with pairs within a voxel, as the passes below are.
+        let limits = if self.threshold.is_initial() {
+            let tight = IcpLimits {
+                threshold: self.params.voxel,
+                kernel: self.params.voxel / 9.0,
+                ..limits
+            };
+            if let Some(wide) = &fit {
+                let again = icp::align(&source, &self.map, &wide.pose, &tight);
+                iterations += again.iterations;
+                if self.judge(&again, source.len()).is_none() {
+                    fit = Some(again);
+                }
+            }
+            tight
+        } else {
+            limits
+        };
         // Deskewed by the predicted motion, the scan is bent by the prediction's error, and
         // the next scan's prediction is this scan's estimate: fed back, the errors alternate
         // and grow. Deskewed again by the motion just estimated, and matched again, the error
-        // shrinks instead.
+        // shrinks instead. At the second scan the first, which went into the map as it came,
+        // goes in again deskewed by the same motion.
+        let first_raw = self.first_raw.take();
         if let (Some((raw, dt)), Some(first)) = (&raw, fit.as_ref().map(|f| f.pose)) {
             let mut pose = first;
             for _ in 0..DESKEW_PASSES {
-                points.copy_from_slice(raw);
                 let motion = last_pose.inverse() * pose;
+                if let Some((first_points, first_times)) = &first_raw {
+                    let mut first = first_points.clone();
+                    deskew::deskew(&mut first, first_times, &motion, *dt);
+                    if let Ok((first_frame, _)) = self.thin(&first) {
+                        self.map =
+                            LocalMap::new(self.params.voxel, self.params.max_points_per_voxel);
+                        self.add_to_map(&last_pose, &first_frame);
+                    }
+                }
+                points.copy_from_slice(raw);
                 deskew::deskew(points, times, &motion, *dt);
                 (frame, source) = self.thin(points)?;
                 let again = icp::align(&source, &self.map, &pose, &limits);
@@ -332,24 +363,6 @@ impl Odometry {
                 }
                 pose = again.pose;
                 fit = Some(again);
-            }
-        }
-        // The first scan went into the map as it came; now that the motion is known, it goes
-        // in deskewed, and this scan is matched to it again.
-        if let (Some((mut first, first_times)), Some(pose), Some((_, dt))) = (
-            self.first_raw.take(),
-            fit.as_ref().map(|f| f.pose),
-            predicted,
-        ) {
-            deskew::deskew(&mut first, &first_times, &(last_pose.inverse() * pose), dt);
-            if let Ok((first_frame, _)) = self.thin(&first) {
-                self.map = LocalMap::new(self.params.voxel, self.params.max_points_per_voxel);
-                self.add_to_map(&last_pose, &first_frame);
-                let again = icp::align(&source, &self.map, &pose, &limits);
-                iterations += again.iterations;
-                if self.judge(&again, source.len()).is_none() {
-                    fit = Some(again);
-                }
             }
         }
         let covariance = fit
@@ -368,7 +381,11 @@ impl Odometry {
             }
         }
         let moved = last_pose.inverse() * pose;
-        self.threshold.update(&prediction, &pose, &moved);
+        // Before the first motion is known the prediction is no motion at all, not the
+        // model's: its error says nothing of the model's errors.
+        if self.motion.is_some() || guess.is_some() {
+            self.threshold.update(&prediction, &pose, &moved);
+        }
         if let Some((_, dt)) = predicted.filter(|(_, dt)| *dt > 0.0) {
             self.motion = Some((moved, dt));
         }

@@ -79,6 +79,11 @@ impl AdaptiveThreshold {
         }
     }
 
+    /// Whether σ is still the initial one: no prediction has been judged yet.
+    pub fn is_initial(&self) -> bool {
+        self.count == 0
+    }
+
     /// σ now.
     pub fn sigma(&self) -> f64 {
         if self.count == 0 {
