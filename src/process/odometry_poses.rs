@@ -14,6 +14,10 @@ pub const ODOMETRY_FRAME: &str = "odom";
 /// Poses from odometry.
 pub(super) struct OdometryPoses {
     odometry: Odometry,
+    /// Threads of the matching's own: on the shared pool, its work would queue behind the
+    /// scans being registered and ray cast there, and each scan's pose is what every later
+    /// scan waits for.
+    pool: rayon::ThreadPool,
     /// The world frame: `--world-frame`, else [`ODOMETRY_FRAME`] (or TF's, with tf-init).
     pub world: String,
     /// With tf-init: TF, for the first pose and the motion guesses.
@@ -43,8 +47,14 @@ pub(super) struct Matched {
 impl OdometryPoses {
     /// Odometry in `world` (else [`ODOMETRY_FRAME`]); with `tf`, refining TF's motion.
     pub fn new(params: OdometryParams, world: Option<String>, tf: Option<TfPoses>) -> Self {
+        let threads = std::thread::available_parallelism().map_or(2, |n| n.get());
         OdometryPoses {
             odometry: Odometry::new(params),
+            pool: rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .thread_name(|i| format!("odometry-{i}"))
+                .build()
+                .expect("threads can be started"),
             world: world.unwrap_or_else(|| ODOMETRY_FRAME.to_string()),
             tf,
             last_tf: None,
@@ -73,13 +83,16 @@ impl OdometryPoses {
             (Some(last), Some(now)) => Some(last.inverse() * now),
             _ => None,
         };
-        let result = self.odometry.register(
-            &mut cloud.points,
-            &cloud.times,
-            stamp_ns,
-            &start,
-            guess.as_ref(),
-        );
+        let odometry = &mut self.odometry;
+        let result = self.pool.install(|| {
+            odometry.register(
+                &mut cloud.points,
+                &cloud.times,
+                stamp_ns,
+                &start,
+                guess.as_ref(),
+            )
+        });
         self.seconds += started.elapsed().as_secs_f64();
         let estimate = result?;
         self.last_tf = from_tf;
