@@ -7,6 +7,7 @@ use crate::error::{Error, Result};
 use crate::mcap_io::InputMessage;
 use crate::names::{self, WORLD_FRAME};
 use crate::pointcloud::{Layout, Point};
+use crate::ros1;
 use crate::ros2::{self, Header, PointCloud2, RosMessage, TFMessage};
 use crate::tf::TfBuffer;
 
@@ -85,6 +86,30 @@ fn every_channel(summary: &mcap::Summary) -> String {
     }
 }
 
+/// `message` decoded as `T` (`type_name` in errors) from its channel's encoding: ROS 2 CDR or
+/// ROS 1.
+pub fn decode<'a, T: serde::Deserialize<'a>>(
+    message: &InputMessage<'a>,
+    type_name: &str,
+) -> Result<T> {
+    match message.channel.message_encoding.as_str() {
+        ros2::MESSAGE_ENCODING => ros2::cdr::decode(message.data, type_name),
+        ros1::MESSAGE_ENCODING => ros1::decode(message.data, type_name),
+        other => Err(Error::Decode {
+            type_name: type_name.to_string(),
+            message: format!("message encoding {other:?} is neither cdr (ROS 2) nor ros1"),
+        }),
+    }
+}
+
+/// Whether a log's channels hold ROS 1 messages.
+pub fn is_ros1(summary: &mcap::Summary) -> bool {
+    summary
+        .channels
+        .values()
+        .any(|c| c.message_encoding == ros1::MESSAGE_ENCODING)
+}
+
 /// A cloud's header and its finite points in its own frame (into `points`, reused), or why
 /// not.
 pub fn decode_cloud(
@@ -101,14 +126,7 @@ pub fn decode_cloud_timed(
     mut points: Vec<Point>,
     times: Option<&mut Vec<f32>>,
 ) -> std::result::Result<(Header, Vec<Point>), String> {
-    if message.channel.message_encoding != ros2::MESSAGE_ENCODING {
-        return Err(format!(
-            "message encoding {:?} is not cdr",
-            message.channel.message_encoding
-        ));
-    }
-    let cloud: PointCloud2 =
-        ros2::cdr::decode(message.data, PointCloud2::TYPE_NAME).map_err(|e| e.to_string())?;
+    let cloud: PointCloud2 = decode(message, PointCloud2::TYPE_NAME).map_err(|e| e.to_string())?;
     let layout = Layout::of(&cloud).map_err(|e| e.to_string())?;
     layout.points_into(cloud.data, &mut points);
     if let Some(times) = times {
@@ -129,16 +147,16 @@ pub fn take_tf(tf: &mut TfBuffer, message: &InputMessage<'_>) -> Option<Vec<Stri
         .as_ref()
         .map_or("", |s| s.name.as_str());
     let is_static = topic == names::TF_STATIC_TOPIC;
-    if !(topic == names::TF_TOPIC || is_static) || !is_type(schema, TFMessage::TYPE_NAME) {
+    // ROS 1's `tf` package had the same message as `tf2_msgs`, named `tfMessage`.
+    let is_tf = is_type(schema, TFMessage::TYPE_NAME) || schema == "tf/tfMessage";
+    if !(topic == names::TF_TOPIC || is_static) || !is_tf {
         return None;
     }
     let at = |why: String| format!("{topic} at log time {}: {why}", message.log_time);
-    Some(
-        match ros2::cdr::decode::<TFMessage>(message.data, TFMessage::TYPE_NAME) {
-            Ok(m) => tf.insert(&m, is_static).into_iter().map(at).collect(),
-            Err(e) => vec![at(e.to_string())],
-        },
-    )
+    Some(match decode::<TFMessage>(message, TFMessage::TYPE_NAME) {
+        Ok(m) => tf.insert(&m, is_static).into_iter().map(at).collect(),
+        Err(e) => vec![at(e.to_string())],
+    })
 }
 
 /// The world frame for clouds in `sensor_frame`, and why.

@@ -33,6 +33,7 @@ pub mod png;
 pub mod pointcloud;
 pub mod process;
 pub mod register;
+pub mod ros1;
 pub mod ros2;
 pub mod synth;
 pub mod tf;

@@ -119,7 +119,7 @@ pub fn view(
                 note(fault, &mut warnings);
             }
         } else if topic == cloud_topic {
-            match ros2::cdr::decode::<PointCloud2>(message.data, PointCloud2::TYPE_NAME) {
+            match input::decode::<PointCloud2>(&message, PointCloud2::TYPE_NAME) {
                 Ok(cloud) => {
                     clouds
                         .entry(message.log_time)
