@@ -1,22 +1,119 @@
-//! `scanmap convert`: a KITTI sequence into one ROS 2 MCAP log.
+//! `scanmap convert`: a dataset (a KITTI sequence, or a folder of PCD or PLY scans) into one
+//! ROS 2 MCAP log.
 //!
-//! Per scan, in this order and all at the scan's time: `/tf` (world → velodyne), `/kitti/pose`,
-//! then the cloud on `/kitti/velodyne_points`. `/tf_static` (velodyne → camera_0) comes once,
-//! first. A reader thread loads and encodes the next scans while the writer compresses.
+//! Per scan, in this order and all at the scan's time: `/tf` (world → sensor), the pose, then
+//! the cloud. A KITTI sequence's `/tf_static` (velodyne → camera_0) comes once, first. A reader
+//! thread loads and encodes the next scans while the writer compresses.
 
 use std::path::{Path, PathBuf};
 use std::sync::mpsc;
 use std::time::Instant;
 
+use crate::cloud_file;
 use crate::error::{Error, Result};
 use crate::kitti::{self, ScanFile, Sequence};
 use crate::math::Isometry;
 use crate::mcap_io::{LogWriter, WriterParams};
 use crate::names::{
-    CAMERA_FRAME, CLOUD_TOPIC, LIDAR_FRAME, POSE_TOPIC, TF_STATIC_TOPIC, TF_TOPIC, WORLD_FRAME,
+    CAMERA_FRAME, CLOUD_TOPIC, LIDAR_FRAME, POSE_TOPIC, SCAN_FRAME, SCANS_CLOUD_TOPIC,
+    SCANS_POSE_TOPIC, TF_STATIC_TOPIC, TF_TOPIC, WORLD_FRAME,
 };
 use crate::pointcloud;
 use crate::ros2::{self, Header, PointCloud2, PoseStamped, TFMessage, Time, TransformStamped};
+use crate::scan_folder::ScanFolder;
+
+/// What `convert` reads: scans in order, each with a time and perhaps a pose.
+pub trait Dataset: Sync {
+    /// The number of scans.
+    fn len(&self) -> usize;
+    /// Whether there are none.
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// Seconds from the start of scan `index`.
+    fn time_of(&self, index: usize) -> f64;
+    /// The sensor's pose in the world at scan `index`, if the dataset has poses.
+    fn world_from_sensor(&self, index: usize) -> Option<Isometry>;
+    /// Scan `index` read and encoded as a PointCloud2 at `stamp`.
+    fn encode(&self, index: usize, stamp: Time) -> Result<EncodedScan>;
+    /// The cloud topic, the pose topic and the sensor frame.
+    fn names(&self) -> (&'static str, &'static str, &'static str);
+    /// A transform written once on `/tf_static` first: parent, child, `parent_from_child`.
+    fn fixed(&self) -> Option<(&'static str, &'static str, Isometry)>;
+    /// What was missing and replaced by a default.
+    fn warnings(&self) -> &[String];
+}
+
+impl Dataset for Sequence {
+    fn len(&self) -> usize {
+        self.scans.len()
+    }
+
+    fn time_of(&self, index: usize) -> f64 {
+        Sequence::time_of(self, self.scans[index].frame)
+    }
+
+    fn world_from_sensor(&self, index: usize) -> Option<Isometry> {
+        self.world_from_lidar(self.scans[index].frame)
+    }
+
+    fn encode(&self, index: usize, stamp: Time) -> Result<EncodedScan> {
+        let scan = read_and_encode(&self.scans[index], stamp)?;
+        Ok(EncodedScan { index, ..scan })
+    }
+
+    fn names(&self) -> (&'static str, &'static str, &'static str) {
+        (CLOUD_TOPIC, POSE_TOPIC, LIDAR_FRAME)
+    }
+
+    fn fixed(&self) -> Option<(&'static str, &'static str, Isometry)> {
+        Some((LIDAR_FRAME, CAMERA_FRAME, self.cam0_from_lidar.inverse()))
+    }
+
+    fn warnings(&self) -> &[String] {
+        &self.warnings
+    }
+}
+
+impl Dataset for ScanFolder {
+    fn len(&self) -> usize {
+        self.files.len()
+    }
+
+    fn time_of(&self, index: usize) -> f64 {
+        self.times[index]
+    }
+
+    fn world_from_sensor(&self, index: usize) -> Option<Isometry> {
+        Some(self.poses.as_ref()?[index])
+    }
+
+    fn encode(&self, index: usize, stamp: Time) -> Result<EncodedScan> {
+        let cloud = cloud_file::read(&self.files[index])?;
+        let message = cloud.message(Header {
+            stamp,
+            frame_id: SCAN_FRAME.into(),
+        });
+        Ok(EncodedScan {
+            index,
+            points: cloud.width * cloud.height,
+            bytes: cloud.data.len(),
+            cloud_cdr: ros2::cdr::encode_with_capacity(&message, cloud.data.len() + 256)?,
+        })
+    }
+
+    fn names(&self) -> (&'static str, &'static str, &'static str) {
+        (SCANS_CLOUD_TOPIC, SCANS_POSE_TOPIC, SCAN_FRAME)
+    }
+
+    fn fixed(&self) -> Option<(&'static str, &'static str, Isometry)> {
+        None
+    }
+
+    fn warnings(&self) -> &[String] {
+        &self.warnings
+    }
+}
 
 /// What `convert` does beyond the defaults.
 #[derive(Debug, Clone, Default)]
@@ -49,10 +146,15 @@ pub struct ConvertSummary {
 }
 
 /// One scan read and encoded, ready to write.
-struct EncodedScan {
-    frame: usize,
-    points: usize,
-    cloud_cdr: Vec<u8>,
+pub struct EncodedScan {
+    /// Its place in the dataset.
+    pub index: usize,
+    /// Its points.
+    pub points: usize,
+    /// The bytes of points read.
+    pub bytes: usize,
+    /// The PointCloud2, CDR-encoded.
+    pub cloud_cdr: Vec<u8>,
 }
 
 /// A KITTI scan's bytes as a PointCloud2 in the LiDAR frame, CDR-encoded: the point data is the
@@ -108,8 +210,9 @@ fn read_and_encode(scan: &ScanFile, stamp: Time) -> Result<EncodedScan> {
         None => encode_kitti_cloud(&bytes, stamp)?,
     };
     Ok(EncodedScan {
-        frame: scan.frame,
+        index: 0,
         points,
+        bytes: points * kitti::POINT_BYTES,
         cloud_cdr,
     })
 }
@@ -149,9 +252,9 @@ fn encode_timed_cloud(bytes: &[u8], times: &[u8], stamp: Time) -> Result<Vec<u8>
     ros2::cdr::encode_with_capacity(&cloud, data.len() + 256)
 }
 
-/// The log time of `frame`: start + its `times.txt` value, in nanoseconds.
-fn frame_time_ns(seq: &Sequence, start_ns: u64, frame: usize) -> u64 {
-    start_ns.saturating_add((seq.time_of(frame) * 1e9).round() as u64)
+/// The log time of scan `index`: start + its time, in nanoseconds.
+fn scan_time_ns(data: &dyn Dataset, start_ns: u64, index: usize) -> u64 {
+    start_ns.saturating_add((data.time_of(index) * 1e9).round() as u64)
 }
 
 fn transform_stamped(
@@ -174,54 +277,61 @@ fn transform_stamped(
 struct Channels {
     cloud: u16,
     tf: u16,
-    tf_static: u16,
+    tf_static: Option<u16>,
     pose: u16,
 }
 
 impl Channels {
-    fn add(log: &mut LogWriter) -> Result<Channels> {
+    fn add(log: &mut LogWriter, data: &dyn Dataset) -> Result<Channels> {
+        let (cloud, pose, _) = data.names();
         Ok(Channels {
-            tf_static: log.add_channel::<TFMessage>(TF_STATIC_TOPIC)?,
+            tf_static: match data.fixed() {
+                Some(_) => Some(log.add_channel::<TFMessage>(TF_STATIC_TOPIC)?),
+                None => None,
+            },
             tf: log.add_channel::<TFMessage>(TF_TOPIC)?,
-            pose: log.add_channel::<PoseStamped>(POSE_TOPIC)?,
-            cloud: log.add_channel::<PointCloud2>(CLOUD_TOPIC)?,
+            pose: log.add_channel::<PoseStamped>(pose)?,
+            cloud: log.add_channel::<PointCloud2>(cloud)?,
         })
     }
 }
 
-/// Converts `seq` to a ROS 2 MCAP log at `output`, calling `progress` with the number of
+/// Converts `data` to a ROS 2 MCAP log at `output`, calling `progress` with the number of
 /// scans written so far.
 pub fn convert(
-    seq: &Sequence,
+    data: &dyn Dataset,
     output: &Path,
     params: &ConvertParams,
     progress: &mut dyn FnMut(usize),
 ) -> Result<ConvertSummary> {
     let started = Instant::now();
     let mut log = LogWriter::create(output, &params.writer)?;
-    let channels = Channels::add(&mut log)?;
+    let channels = Channels::add(&mut log, data)?;
     let start_ns = params.start_time_ns;
 
-    let first_ns = frame_time_ns(seq, start_ns, seq.scans[0].frame);
-    let lidar_from_cam0 = seq.cam0_from_lidar.inverse();
-    let tf_static = TFMessage {
-        transforms: vec![transform_stamped(
-            LIDAR_FRAME,
-            CAMERA_FRAME,
-            Time::from_nanos(first_ns),
-            &lidar_from_cam0,
-        )],
-    };
-    log.write_message(channels.tf_static, first_ns, &tf_static)?;
+    let first_ns = scan_time_ns(data, start_ns, 0);
+    if let (Some(channel), Some((parent, child, parent_from_child))) =
+        (channels.tf_static, data.fixed())
+    {
+        let tf_static = TFMessage {
+            transforms: vec![transform_stamped(
+                parent,
+                child,
+                Time::from_nanos(first_ns),
+                &parent_from_child,
+            )],
+        };
+        log.write_message(channel, first_ns, &tf_static)?;
+    }
 
     let (sender, receiver) = mpsc::sync_channel::<Result<EncodedScan>>(4);
     let mut points = 0u64;
     let mut input_bytes = 0u64;
     std::thread::scope(|scope| -> Result<()> {
         scope.spawn(move || {
-            for scan in &seq.scans {
-                let stamp = Time::from_nanos(frame_time_ns(seq, start_ns, scan.frame));
-                let encoded = read_and_encode(scan, stamp);
+            for index in 0..data.len() {
+                let stamp = Time::from_nanos(scan_time_ns(data, start_ns, index));
+                let encoded = data.encode(index, stamp);
                 let failed = encoded.is_err();
                 if sender.send(encoded).is_err() || failed {
                     break;
@@ -230,9 +340,9 @@ pub fn convert(
         });
         for (done, encoded) in receiver.iter().enumerate() {
             let scan = encoded?;
-            write_scan(&mut log, &channels, seq, start_ns, &scan)?;
+            write_scan(&mut log, &channels, data, start_ns, &scan)?;
             points += scan.points as u64;
-            input_bytes += (scan.points * kitti::POINT_BYTES) as u64;
+            input_bytes += scan.bytes as u64;
             progress(done + 1);
         }
         Ok(())
@@ -242,32 +352,33 @@ pub fn convert(
     let seconds = started.elapsed().as_secs_f64();
     Ok(ConvertSummary {
         output: output.to_path_buf(),
-        scans: seq.scans.len(),
+        scans: data.len(),
         points,
         input_bytes,
         output_bytes,
         seconds,
         mb_per_s: input_bytes as f64 / 1e6 / seconds.max(1e-9),
-        warnings: seq.warnings.clone(),
+        warnings: data.warnings().to_vec(),
     })
 }
 
 fn write_scan(
     log: &mut LogWriter,
     channels: &Channels,
-    seq: &Sequence,
+    data: &dyn Dataset,
     start_ns: u64,
     scan: &EncodedScan,
 ) -> Result<()> {
-    let time_ns = frame_time_ns(seq, start_ns, scan.frame);
+    let time_ns = scan_time_ns(data, start_ns, scan.index);
     let stamp = Time::from_nanos(time_ns);
-    if let Some(world_from_lidar) = seq.world_from_lidar(scan.frame) {
+    if let Some(world_from_sensor) = data.world_from_sensor(scan.index) {
+        let (_, _, frame) = data.names();
         let tf = TFMessage {
             transforms: vec![transform_stamped(
                 WORLD_FRAME,
-                LIDAR_FRAME,
+                frame,
                 stamp,
-                &world_from_lidar,
+                &world_from_sensor,
             )],
         };
         log.write_message(channels.tf, time_ns, &tf)?;
@@ -276,7 +387,7 @@ fn write_scan(
                 stamp,
                 frame_id: WORLD_FRAME.into(),
             },
-            pose: (&world_from_lidar).into(),
+            pose: (&world_from_sensor).into(),
         };
         log.write_message(channels.pose, time_ns, &pose)?;
     }

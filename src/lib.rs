@@ -18,6 +18,7 @@
 
 #![warn(missing_docs)]
 
+pub mod cloud_file;
 pub mod convert;
 pub mod error;
 pub mod evaluate;
@@ -35,6 +36,7 @@ pub mod process;
 pub mod register;
 pub mod ros1;
 pub mod ros2;
+pub mod scan_folder;
 pub mod synth;
 pub mod tf;
 pub mod trajectory;

@@ -4,6 +4,12 @@
 pub const CLOUD_TOPIC: &str = "/kitti/velodyne_points";
 /// The LiDAR pose in the world, `geometry_msgs/PoseStamped`.
 pub const POSE_TOPIC: &str = "/kitti/pose";
+/// The scans of a folder of PCD or PLY files, `sensor_msgs/PointCloud2` in [`SCAN_FRAME`].
+pub const SCANS_CLOUD_TOPIC: &str = "/points";
+/// Their sensor's pose in the world, `geometry_msgs/PoseStamped`, when the folder has poses.
+pub const SCANS_POSE_TOPIC: &str = "/pose";
+/// The frame of the scans of a folder of PCD or PLY files.
+pub const SCAN_FRAME: &str = "lidar";
 /// Moving transforms, `tf2_msgs/TFMessage`.
 pub const TF_TOPIC: &str = "/tf";
 /// Fixed transforms, `tf2_msgs/TFMessage`.

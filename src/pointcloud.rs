@@ -1,6 +1,6 @@
 //! `sensor_msgs/PointCloud2` layouts: find x, y, z (and intensity) in any field order, offset,
 //! point step and row step, float32 or float64 (or any numeric type), either byte order,
-//! organized or not; skip points whose x, y or z is not finite.
+//! organized or not; skip points whose x, y or z is not finite, and those at the origin (no return).
 
 use std::fmt;
 
@@ -204,7 +204,7 @@ impl Layout {
             for col in 0..self.width {
                 let p = &row_data[col * self.point_step..(col + 1) * self.point_step];
                 let (x, y, z) = (self.x.read(p, be), self.y.read(p, be), self.z.read(p, be));
-                if !(x.is_finite() && y.is_finite() && z.is_finite()) {
+                if !is_return(x, y, z) {
                     continue;
                 }
                 let value = field.read(p, be);
@@ -235,7 +235,7 @@ impl Layout {
             && self.intensity.is_some_and(|i| f32_at(i, 12))
     }
 
-    /// The points of `data` with finite x, y and z, in order.
+    /// The points of `data` that are returns (finite, not at the origin), in order.
     pub fn points(&self, data: &[u8]) -> Vec<Point> {
         let mut out = Vec::new();
         self.points_into(data, &mut out);
@@ -245,10 +245,13 @@ impl Layout {
     /// Like [`points`](Self::points), into `out` (emptied first), reusing its memory.
     pub fn points_into(&self, data: &[u8], out: &mut Vec<Point>) {
         let n = self.width * self.height;
-        let finite = |p: &Point| p[0].is_finite() & p[1].is_finite() & p[2].is_finite();
+        let finite = |p: &Point| {
+            let finite = p[0].is_finite() & p[1].is_finite() & p[2].is_finite();
+            finite & ((p[0] != 0.0) | (p[1] != 0.0) | (p[2] != 0.0))
+        };
         if self.is_packed_xyzi_f32() && cfg!(target_endian = "little") {
             // The bytes are the points: one copy (over what `out` held, so only what it grows
-            // by is zeroed first), then the non-finite ones, if any, are dropped.
+            // by is zeroed first), then the non-returns, if any, are dropped.
             out.reserve_exact(n.saturating_sub(out.len()));
             out.resize(n, [0.0; 4]);
             bytemuck::cast_slice_mut::<Point, u8>(out).copy_from_slice(&data[..16 * n]);
@@ -265,7 +268,7 @@ impl Layout {
                 let p = &row_data[col * self.point_step..(col + 1) * self.point_step];
                 let be = self.big_endian;
                 let (x, y, z) = (self.x.read(p, be), self.y.read(p, be), self.z.read(p, be));
-                if !(x.is_finite() && y.is_finite() && z.is_finite()) {
+                if !is_return(x, y, z) {
                     continue;
                 }
                 let i = self.intensity.map_or(0.0, |f| f.read(p, be));
@@ -273,6 +276,12 @@ impl Layout {
             }
         }
     }
+}
+
+/// Whether a point is a return: finite, and not at the sensor's origin, where drivers of
+/// organized clouds (Ouster's, among others) put the beams that saw nothing.
+fn is_return(x: f64, y: f64, z: f64) -> bool {
+    x.is_finite() && y.is_finite() && z.is_finite() && (x != 0.0 || y != 0.0 || z != 0.0)
 }
 
 /// The fields of scanmap's clouds: x, y, z, intensity as float32 at 0, 4, 8, 12.
@@ -442,6 +451,45 @@ mod tests {
     }
 
     #[test]
+    fn beams_that_saw_nothing_at_the_origin_are_dropped_with_their_times() {
+        // An organized 2 × 2 cloud as Ouster's driver writes it: no return is (0, 0, 0).
+        let xyz = [
+            [1.0f32, 2.0, 3.0],
+            [0.0, 0.0, 0.0],
+            [0.0, -0.0, 0.0],
+            [0.0, 0.0, 4.0],
+        ];
+        let packed: Vec<u8> = xyz
+            .iter()
+            .flat_map(|p| p.iter().chain([&1.0f32]))
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        let xyzi = vec![
+            field("x", 0, datatype::FLOAT32),
+            field("y", 4, datatype::FLOAT32),
+            field("z", 8, datatype::FLOAT32),
+            field("intensity", 12, datatype::FLOAT32),
+        ];
+        let c = cloud(xyzi.clone(), 16, 2, 2, &packed);
+        let kept = [[1.0, 2.0, 3.0, 1.0], [0.0, 0.0, 4.0, 1.0]];
+        assert_eq!(Layout::of(&c).unwrap().points(c.data), kept);
+        // The same with a time field (not the packed layout): the times of the same points.
+        let timed: Vec<u8> = packed
+            .chunks(16)
+            .zip([10u32, 20, 30, 40])
+            .flat_map(|(p, t)| p.iter().copied().chain(t.to_le_bytes()))
+            .collect();
+        let mut fields = xyzi;
+        fields.push(field("t", 16, datatype::UINT32));
+        let c = cloud(fields, 20, 2, 2, &timed);
+        let layout = Layout::of(&c).unwrap();
+        assert_eq!(layout.points(c.data), kept);
+        let mut times = Vec::new();
+        layout.times_into(c.data, 0.0, &mut times);
+        assert_eq!(times, [10e-9, 40e-9]);
+    }
+
+    #[test]
     fn float64_fields_in_any_order_in_an_organized_cloud_with_padding() {
         // z, x, y as float64, no intensity, 4 bytes of padding; 2 rows of 2, row padding of 8.
         let mut data = Vec::new();
@@ -538,7 +586,7 @@ mod tests {
 
     #[test]
     fn the_packed_fast_path_agrees_with_the_general_one() {
-        let points: Vec<Point> = (0..50)
+        let points: Vec<Point> = (1..=50)
             .map(|i| [i as f32, -(i as f32), 0.5 * i as f32, 0.01 * i as f32])
             .collect();
         let c = xyzi_cloud(&points, "world", Time::default());

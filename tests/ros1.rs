@@ -89,9 +89,14 @@ fn view_shows_the_scans_of_a_ros1_log() {
     let rrd = dir.path().join("os1.rrd");
     let out = run_ok(&["view", s(&log), "--save", s(&rrd), "--json"]);
     let summary: serde_json::Value = serde_json::from_str(&out).unwrap();
-    // Two organized 64 × 2048 clouds, in their own frame (the log has no world).
+    let theirs: serde_json::Value =
+        serde_json::from_str(&run_python(&python, "decode_ros1.py", &[s(&log)])).unwrap();
+    // Two organized 64 × 2048 clouds, in their own frame (the log has no world), without the
+    // beams that saw nothing, which the driver puts at the origin.
     assert_eq!(summary["scans"], 2);
-    assert_eq!(summary["points"], 2 * 64 * 2048);
+    assert_eq!(summary["points"], theirs["returns"]);
+    let returns = theirs["returns"].as_u64().unwrap();
+    assert!((80_000..2 * 64 * 2048).contains(&returns), "{returns}");
     assert_eq!(summary["warnings"], serde_json::json!([]));
     let verify = std::process::Command::new(rerun_cli(&python))
         .args(["rrd", "verify", s(&rrd)])

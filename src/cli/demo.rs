@@ -43,7 +43,10 @@ pub(super) fn run_demo(args: DemoArgs) -> Result<ExitCode> {
     let convert_args = ConvertArgs {
         sequence: seq_dir,
         output: log.clone(),
+        format: None,
         poses: None,
+        times: None,
+        rate: None,
         start_time: None,
         log: default_log(),
         out: OutputFlags {

@@ -13,13 +13,14 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 
-use scanmap::convert::{ConvertParams, ConvertSummary, convert};
+use scanmap::convert::{ConvertParams, ConvertSummary, Dataset, convert};
 use scanmap::kitti::{Sequence, SequenceOptions};
 use scanmap::mcap_io::{Compression, WriterParams, log_info};
 use scanmap::odometry::OdometryParams;
 use scanmap::process::{
     Event, MapperParams, Method, PoseMode, ProcessParams, ProcessSummary, process_observed,
 };
+use scanmap::scan_folder::{self, ScanFolder, ScanFolderOptions};
 use scanmap::synth::{LidarParams, SynthParams, write_sequence};
 use scanmap::trajectory::TrajectoryFormat;
 
@@ -33,7 +34,7 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Convert a KITTI odometry sequence folder into a ROS 2 MCAP log.
+    /// Convert a KITTI odometry sequence, or a folder of PCD or PLY scans, into a ROS 2 MCAP log.
     Convert(ConvertArgs),
     /// Summarise an MCAP log: profile, time range, channels, compression.
     Info(InfoArgs),
@@ -100,16 +101,37 @@ impl LogFlags {
     }
 }
 
+/// The layouts `convert` reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum DatasetFormat {
+    /// A KITTI odometry sequence: `velodyne/NNNNNN.bin`, `calib.txt`, `times.txt`.
+    Kitti,
+    /// A folder of `.pcd` or `.ply` scans, in name order.
+    Scans,
+}
+
 #[derive(Debug, Args)]
 struct ConvertArgs {
-    /// The sequence folder (`…/sequences/NN`, holding `velodyne/`).
+    /// The dataset folder: a KITTI sequence (`…/sequences/NN`, holding `velodyne/`), or a folder
+    /// of `.pcd` / `.ply` scans.
     sequence: PathBuf,
     /// The MCAP log to write.
     #[arg(long, short)]
     output: PathBuf,
-    /// Poses file (default: SEQ/poses.txt, else <root>/poses/NN.txt).
+    /// The folder's layout (default: told from what it holds).
+    #[arg(long, value_enum)]
+    format: Option<DatasetFormat>,
+    /// Poses file. KITTI: camera-0 poses (default SEQ/poses.txt, else <root>/poses/NN.txt).
+    /// Scans: the sensor in the world, TUM (`stamp x y z qx qy qz qw`) or KITTI 3×4, one per
+    /// scan.
     #[arg(long)]
     poses: Option<PathBuf>,
+    /// Scans: one time per scan, in seconds, a line each (default: the TUM poses' stamps).
+    #[arg(long)]
+    times: Option<PathBuf>,
+    /// Scans: scans per second without times (default 10).
+    #[arg(long)]
+    rate: Option<f64>,
     /// Time of frame 0, RFC 3339 (default: 1970-01-01T00:00:00Z, so output is deterministic).
     #[arg(long)]
     start_time: Option<String>,
@@ -381,12 +403,44 @@ fn parse_start_time(text: &str) -> Result<u64> {
 }
 
 fn convert_sequence(args: &ConvertArgs) -> Result<ConvertSummary> {
-    let options = SequenceOptions {
-        poses: args.poses.clone(),
+    let format = args.format.unwrap_or_else(|| {
+        if !args.sequence.join("velodyne").is_dir() && scan_folder::holds_scans(&args.sequence) {
+            DatasetFormat::Scans
+        } else {
+            DatasetFormat::Kitti
+        }
+    });
+    let data: Box<dyn Dataset> = match format {
+        DatasetFormat::Kitti => {
+            if args.times.is_some() || args.rate.is_some() {
+                bail!(
+                    "--times and --rate are for folders of scans; a KITTI sequence has times.txt"
+                );
+            }
+            let options = SequenceOptions {
+                poses: args.poses.clone(),
+            };
+            Box::new(
+                Sequence::open(&args.sequence, &options).with_context(|| {
+                    format!("cannot read the sequence {}", args.sequence.display())
+                })?,
+            )
+        }
+        DatasetFormat::Scans => {
+            let options = ScanFolderOptions {
+                poses: args.poses.clone(),
+                times: args.times.clone(),
+                rate: args.rate,
+            };
+            Box::new(
+                ScanFolder::open(&args.sequence, &options).with_context(|| {
+                    format!("cannot read the scans of {}", args.sequence.display())
+                })?,
+            )
+        }
     };
-    let seq = Sequence::open(&args.sequence, &options)
-        .with_context(|| format!("cannot read the sequence {}", args.sequence.display()))?;
-    warn_all(&seq.warnings);
+    let seq = data.as_ref();
+    warn_all(seq.warnings());
     let params = ConvertParams {
         writer: args.log.writer_params(CONVERT_ZSTD_LEVEL),
         start_time_ns: match &args.start_time {
@@ -394,8 +448,8 @@ fn convert_sequence(args: &ConvertArgs) -> Result<ConvertSummary> {
             None => 0,
         },
     };
-    let bar = progress_bar(seq.scans.len(), args.out.quiet || args.out.json, "convert");
-    let summary = convert(&seq, &args.output, &params, &mut |done| {
+    let bar = progress_bar(seq.len(), args.out.quiet || args.out.json, "convert");
+    let summary = convert(seq, &args.output, &params, &mut |done| {
         bar.set_position(done as u64)
     })
     .with_context(|| {

@@ -1,0 +1,68 @@
+//! Scan files as mapping and SLAM tools export them, one cloud a file: PCD (ascii, binary,
+//! binary_compressed) and PLY (ascii, binary either endian). Each becomes the parts of a
+//! `sensor_msgs/PointCloud2`, every field kept with its type.
+
+mod lzf;
+pub mod pcd;
+pub mod ply;
+
+use std::path::Path;
+
+use crate::error::{Error, Result};
+use crate::ros2::{Header, PointCloud2, PointField};
+
+/// A cloud read from a file: packed little-endian points, row by row.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CloudFile {
+    /// The named fields, at their offsets in a point.
+    pub fields: Vec<PointField>,
+    /// Bytes per point.
+    pub point_step: usize,
+    /// Points per row.
+    pub width: usize,
+    /// Rows (1 unless the cloud is organized).
+    pub height: usize,
+    /// `width × height` points of `point_step` bytes.
+    pub data: Vec<u8>,
+}
+
+impl CloudFile {
+    /// The cloud as a PointCloud2 with `header`, borrowing the points.
+    pub fn message(&self, header: Header) -> PointCloud2<'_> {
+        PointCloud2 {
+            header,
+            height: self.height as u32,
+            width: self.width as u32,
+            fields: self.fields.clone(),
+            is_bigendian: false,
+            point_step: self.point_step as u32,
+            row_step: (self.point_step * self.width) as u32,
+            data: &self.data,
+            is_dense: false,
+        }
+    }
+}
+
+/// The kind of scan file at `path`, by its extension: `pcd` or `ply`.
+pub fn is_cloud_file(path: &Path) -> bool {
+    matches!(extension(path).as_deref(), Some("pcd" | "ply"))
+}
+
+fn extension(path: &Path) -> Option<String> {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase)
+}
+
+/// Reads the PCD or PLY file at `path`.
+pub fn read(path: &Path) -> Result<CloudFile> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    match extension(path).as_deref() {
+        Some("pcd") => pcd::read(&bytes, path),
+        Some("ply") => ply::read(&bytes, path),
+        _ => Err(Error::Dataset {
+            path: path.into(),
+            message: "not a .pcd or .ply file".into(),
+        }),
+    }
+}
