@@ -4,7 +4,7 @@
 
 mod common;
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use common::*;
 use scanmap::ros2::{self, PointCloud2, datatype};
@@ -17,6 +17,18 @@ const FORMATS: [&str; 6] = [
     "ply-binary",
     "ply-binary-be",
 ];
+
+/// The scans of the KITTI-layout `seq` written as a folder `dir/FORMAT` (see
+/// `write_scan_folder.py`), and where its log goes.
+fn scan_folder(python: &Path, seq: &Path, dir: &Path, format: &str) -> (PathBuf, PathBuf) {
+    let folder = dir.join(format);
+    run_python(
+        python,
+        "write_scan_folder.py",
+        &[s(seq), s(&folder), format],
+    );
+    (folder, dir.join(format!("{format}.mcap")))
+}
 
 /// The grid messages of `log` processed with TF's poses: topic, log time, CRC-32 of the bytes.
 fn grids(python: &Path, log: &Path, dir: &Path) -> String {
@@ -50,13 +62,7 @@ fn every_pcd_and_ply_form_gives_the_grids_of_the_same_scans_from_kitti() {
     let poses = dir.path().join("poses.tum");
     run_python(&python, "tf_to_tum.py", &[s(&kitti), s(&poses)]);
     for format in FORMATS {
-        let folder = dir.path().join(format);
-        run_python(
-            &python,
-            "write_scan_folder.py",
-            &[s(&seq), s(&folder), format],
-        );
-        let log = dir.path().join(format!("{format}.mcap"));
+        let (folder, log) = scan_folder(&python, &seq, dir.path(), format);
         let out = run_ok(&[
             "convert",
             s(&folder),
@@ -79,13 +85,7 @@ fn every_field_of_the_files_reaches_the_cloud_with_its_type() {
     let seq = dir.path().join("seq");
     synth(&seq, 2, 16, 300);
     for format in ["pcd-compressed", "ply-binary-be"] {
-        let folder = dir.path().join(format);
-        run_python(
-            &python,
-            "write_scan_folder.py",
-            &[s(&seq), s(&folder), format],
-        );
-        let log = dir.path().join(format!("{format}.mcap"));
+        let (folder, log) = scan_folder(&python, &seq, dir.path(), format);
         // No poses: a warning, the clouds alone, at 10 Hz.
         let err = run(&["convert", s(&folder), "-o", s(&log), "--json"]);
         assert!(err.status.success());

@@ -229,12 +229,7 @@ impl TiledMap {
     /// The known cells' bounding window and its cells, or `None` before any update.
     pub fn grid(&self) -> Option<(GridWindow, Vec<i8>)> {
         let window = self.window()?;
-        let mut cells = Vec::with_capacity(window.len());
-        self.cells(&window, &mut |band| {
-            cells.extend_from_slice(band);
-            Ok(())
-        })
-        .expect("gathering cells in memory cannot fail");
+        let cells = super::gathered(window.len(), |out| self.cells(&window, out));
         Some((window, cells))
     }
 }

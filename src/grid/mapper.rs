@@ -226,12 +226,7 @@ impl Mapper {
     /// The cumulative map over everything seen, or `None` before the first scan.
     pub fn map(&self) -> Option<(GridWindow, Vec<i8>)> {
         let window = self.map_window()?;
-        let mut cells = Vec::with_capacity(window.len());
-        self.map_cells(&window, &mut |band| {
-            cells.extend_from_slice(band);
-            Ok(())
-        })
-        .expect("gathering cells in memory cannot fail");
+        let cells = super::gathered(window.len(), |out| self.map_cells(&window, out));
         Some((window, cells))
     }
 }

@@ -25,6 +25,17 @@ pub const OCCUPIED: i8 = 100;
 /// Where a grid's cells go, in row-major bands of rows: a large map is never held whole.
 pub type Bands<'a> = dyn FnMut(&[i8]) -> std::io::Result<()> + 'a;
 
+/// The `len` cells `fill` hands over in bands, gathered whole, for those who need them so.
+pub fn gathered(len: usize, fill: impl FnOnce(&mut Bands<'_>) -> std::io::Result<()>) -> Vec<i8> {
+    let mut cells = Vec::with_capacity(len);
+    fill(&mut |band| {
+        cells.extend_from_slice(band);
+        Ok(())
+    })
+    .expect("gathering cells in memory cannot fail");
+    cells
+}
+
 /// A cell of the world lattice: cell `(i, j)` covers `[i·r, (i+1)·r) × [j·r, (j+1)·r)`.
 pub type Cell = (i64, i64);
 

@@ -18,7 +18,7 @@ use mcap::records::{self, MessageIndexEntry, op};
 use crate::error::{Error, Result};
 use crate::output::AtomicFile;
 use crate::ros2::{self, RosMessage, schema};
-use records_bytes::{body, push_record, schema_record};
+use records_bytes::{body, push_message_head, push_record, schema_record};
 use seal::{Body, OpenChunk, SealedChunk, seal};
 use sink::Sink;
 use stream::StreamedChunk;
@@ -406,12 +406,7 @@ impl LogWriter {
         // Schemas and channels not yet written go first, as in any chunk.
         let mut head = std::mem::take(&mut self.pending);
         let offset = head.len() as u64;
-        head.push(op::MESSAGE);
-        head.extend_from_slice(&(22 + len as u64).to_le_bytes());
-        head.extend_from_slice(&channel_id.to_le_bytes());
-        head.extend_from_slice(&sequence.to_le_bytes());
-        head.extend_from_slice(&time_ns.to_le_bytes());
-        head.extend_from_slice(&time_ns.to_le_bytes());
+        push_message_head(&mut head, channel_id, sequence, time_ns, time_ns, len);
         let size = head.len() as u64 + len as u64;
         let (compression, level) = (self.params.compression, self.params.compression_level);
         let sealed = (|| {
@@ -474,12 +469,7 @@ impl LogWriter {
             .push(MessageIndexEntry { log_time, offset });
         let records = &mut chunk.records;
         records.reserve(record_len as usize);
-        records.push(op::MESSAGE);
-        records.extend_from_slice(&(22 + len as u64).to_le_bytes());
-        records.extend_from_slice(&channel_id.to_le_bytes());
-        records.extend_from_slice(&sequence.to_le_bytes());
-        records.extend_from_slice(&log_time.to_le_bytes());
-        records.extend_from_slice(&publish_time.to_le_bytes());
+        push_message_head(records, channel_id, sequence, log_time, publish_time, len);
         chunk.bounds = Some(widen(chunk.bounds, log_time));
         self.bounds = Some(widen(self.bounds, log_time));
         *self.message_counts.entry(channel_id).or_insert(0) += 1;

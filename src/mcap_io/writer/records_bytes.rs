@@ -34,3 +34,20 @@ pub(super) fn schema_record(id: u16, name: &str, encoding: &str, data: &[u8]) ->
     push_record(&mut out, op::SCHEMA, &b);
     out
 }
+
+/// A message record up to its data, of `len` bytes of data, onto `out`.
+pub(super) fn push_message_head(
+    out: &mut Vec<u8>,
+    channel_id: u16,
+    sequence: u32,
+    log_time: u64,
+    publish_time: u64,
+    len: usize,
+) {
+    out.push(op::MESSAGE);
+    out.extend_from_slice(&(22 + len as u64).to_le_bytes());
+    out.extend_from_slice(&channel_id.to_le_bytes());
+    out.extend_from_slice(&sequence.to_le_bytes());
+    out.extend_from_slice(&log_time.to_le_bytes());
+    out.extend_from_slice(&publish_time.to_le_bytes());
+}
