@@ -147,3 +147,39 @@ pub fn mcap_ingest(data: &[u8]) {
         Err(_) => assert!(!output.exists(), "a failed run left {}", output.display()),
     }
 }
+
+/// A scan file, its first byte choosing the reader: 0 PCD, 1 PLY, else ROS 1 PointCloud2 and
+/// TFMessage. A cloud read holds exactly its points, and its fields lie within a point.
+pub fn cloud_files(data: &[u8]) {
+    let Some((&kind, file)) = data.split_first() else {
+        return;
+    };
+    let read = match kind {
+        0 => scanmap::cloud_file::pcd::read(file, Path::new("fuzz.pcd")),
+        1 => scanmap::cloud_file::ply::read(file, Path::new("fuzz.ply")),
+        _ => {
+            if let Ok(cloud) = scanmap::ros1::decode::<PointCloud2>(file, "PointCloud2")
+                && let Ok(layout) = Layout::of(&cloud)
+            {
+                let points = layout.points(cloud.data);
+                assert!(points.len() as u64 <= cloud.width as u64 * cloud.height as u64);
+            }
+            let _ = scanmap::ros1::decode::<TFMessage>(file, "TFMessage");
+            return;
+        }
+    };
+    let Ok(cloud) = read else { return };
+    assert_eq!(
+        cloud.data.len(),
+        cloud.point_step * cloud.width * cloud.height
+    );
+    for field in &cloud.fields {
+        let size = ros2::datatype::size(field.datatype).expect("a known datatype");
+        assert!(field.offset as usize + size * field.count as usize <= cloud.point_step);
+    }
+    let message = cloud.message(ros2::Header::default());
+    if let Ok(layout) = Layout::of(&message) {
+        let points = layout.points(message.data);
+        assert!(points.len() <= cloud.width * cloud.height);
+    }
+}
