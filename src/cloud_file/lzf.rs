@@ -6,7 +6,8 @@
 
 /// `input` decompressed into exactly `size` bytes, or what is wrong with it, with the byte.
 pub fn decompress(input: &[u8], size: usize) -> Result<Vec<u8>, String> {
-    let mut out = Vec::with_capacity(size);
+    // A reference of 3 bytes gives at most 264: the size promised is the file's word.
+    let mut out = Vec::with_capacity(size.min(input.len().saturating_mul(88)));
     let mut at = 0;
     let byte = |at: usize| {
         input

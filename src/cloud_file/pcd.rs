@@ -198,6 +198,9 @@ impl Header {
                 ));
             }
         }
+        if names.is_empty() {
+            return Err(parse(*fields_line, "FIELDS names no field".into()));
+        }
         let mut fields = Vec::with_capacity(names.len());
         for (k, name) in names.iter().enumerate() {
             let size: usize = sizes[k]
@@ -205,7 +208,11 @@ impl Header {
                 .map_err(|_| parse(*size_line, format!("SIZE {:?} is not a size", sizes[k])))?;
             let count: usize = counts.1[k]
                 .parse()
-                .map_err(|_| parse(counts.0, format!("COUNT {:?} is not a count", counts.1[k])))?;
+                .ok()
+                .filter(|&n: &usize| n > 0)
+                .ok_or_else(|| {
+                    parse(counts.0, format!("COUNT {:?} is not a count", counts.1[k]))
+                })?;
             let kind = types[k].to_ascii_uppercase().into_bytes();
             let field = Field {
                 name: name.clone(),
@@ -233,13 +240,30 @@ impl Header {
         let height = height.unwrap_or(1);
         let points = match keys.get("POINTS") {
             Some(_) => number("POINTS")?,
-            None => width * height,
+            None => width.checked_mul(height).unwrap_or(usize::MAX),
         };
-        if points != width * height {
-            let line = keys["POINTS"].0;
+        if width.checked_mul(height) != Some(points) {
+            let line = keys.get("POINTS").map_or(data_line, |p| p.0);
             return Err(parse(
                 line,
                 format!("POINTS {points} is not WIDTH × HEIGHT = {width} × {height}"),
+            ));
+        }
+        // A PointCloud2 holds at most 4 GiB of points.
+        let step = fields.iter().try_fold(0usize, |sum, f| {
+            f.size.checked_mul(f.count)?.checked_add(sum)
+        });
+        let small = |n: usize| n <= u32::MAX as usize;
+        let fits = step
+            .filter(|&step| small(step) && small(width) && small(height))
+            .and_then(|step| step.checked_mul(points))
+            .is_some_and(small);
+        if !fits {
+            return Err(parse(
+                data_line,
+                format!(
+                    "{points} points of these fields are more than a PointCloud2 holds (4 GiB)"
+                ),
             ));
         }
         Ok(Header {
@@ -303,7 +327,8 @@ fn ascii(
     first: usize,
 ) -> std::result::Result<Vec<u8>, (usize, String)> {
     let text = std::str::from_utf8(data).map_err(|_| (first, "the data is not text".into()))?;
-    let mut out = Vec::with_capacity(header.points * header.point_step());
+    // Not more than the text could hold: the count is the file's word.
+    let mut out = Vec::with_capacity((header.points * header.point_step()).min(data.len()));
     let per_point: usize = header.fields.iter().map(|f| f.count).sum();
     let mut read = 0;
     for (k, line) in text.lines().enumerate() {
@@ -450,5 +475,16 @@ mod tests {
         )
         .into_bytes());
         assert!(e.contains("bad.pcd:5:"), "{e}");
+        let e = err(format!(
+            "{}DATA binary\n",
+            HEAD.replace("COUNT 1 1 1 1 1", "COUNT 1 1 1 0 1")
+        )
+        .into_bytes());
+        assert!(e.contains("bad.pcd:6:") && e.contains("COUNT \"0\""), "{e}");
+        let huge = HEAD
+            .replace("WIDTH 2", "WIDTH 4000000000")
+            .replace("POINTS 2", "POINTS 4000000000");
+        let e = err(format!("{huge}DATA ascii\n1 2 3 0 1\n").into_bytes());
+        assert!(e.contains("4 GiB"), "{e}");
     }
 }

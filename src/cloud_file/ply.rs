@@ -70,6 +70,9 @@ pub fn read(bytes: &[u8], path: &Path) -> Result<CloudFile> {
                     .ok_or_else(|| parse(n, format!("{kind:?} is not a PLY scalar type")))?;
                 fields.push((name.to_string(), datatype, size));
             }
+            ["property", ..] if in_vertex => {
+                return Err(parse(n, format!("{line:?} is not `property TYPE NAME`")));
+            }
             ["property", ..] => {}
             _ => return Err(parse(n, format!("{line:?} is not a PLY header line"))),
         }
@@ -78,7 +81,23 @@ pub fn read(bytes: &[u8], path: &Path) -> Result<CloudFile> {
         format.ok_or_else(|| parse(line_no, "the header has no format line".into()))?;
     let points: usize =
         vertices.ok_or_else(|| parse(line_no, "the header has no vertex element".into()))?;
+    if fields.is_empty() {
+        return Err(parse(
+            line_no,
+            "the vertex element has no properties".into(),
+        ));
+    }
     let step: usize = fields.iter().map(|f| f.2).sum();
+    // A PointCloud2 holds at most 4 GiB of points.
+    if points
+        .checked_mul(step)
+        .is_none_or(|total| total > u32::MAX as usize)
+    {
+        return Err(parse(
+            line_no,
+            format!("{points} vertices of {step} bytes are more than a PointCloud2 holds (4 GiB)"),
+        ));
+    }
     let body = &bytes[at..];
     let data = match format.as_str() {
         "ascii" => ascii(body, &fields, points, line_no + 1).map_err(|(l, m)| parse(l, m))?,
@@ -162,7 +181,9 @@ fn ascii(
 ) -> std::result::Result<Vec<u8>, (usize, String)> {
     let text = String::from_utf8_lossy(body);
     let mut lines = text.lines().enumerate();
-    let mut out = Vec::with_capacity(points * fields.iter().map(|f| f.2).sum::<usize>());
+    // Not more than the text could hold: the count is the file's word.
+    let step: usize = fields.iter().map(|f| f.2).sum();
+    let mut out = Vec::with_capacity((points * step).min(body.len()));
     for read in 0..points {
         let Some((k, line)) = lines.next() else {
             return Err((
@@ -264,6 +285,10 @@ mod tests {
         assert!(e.contains("1 vertices for the 2"), "{e}");
         let e = err(format!("{}\u{1}\u{2}", header("binary_little_endian")));
         assert!(e.contains("need 28 bytes"), "{e}");
+        let bare = "ply\nformat binary_little_endian 1.0\nelement vertex 2\nend_header\n";
+        assert!(err(bare.into()).contains("no properties"));
+        let e = err(header("ascii").replace("property float y", "property flo at y"));
+        assert!(e.contains("bad.ply:6:"), "{e}");
         let e = err(header("ascii").replace("ply\n", "plx\n"));
         assert!(e.contains("bad.ply:1:"), "{e}");
     }
