@@ -240,7 +240,7 @@ impl Header {
         let height = height.unwrap_or(1);
         let points = match keys.get("POINTS") {
             Some(_) => number("POINTS")?,
-            None => width.checked_mul(height).unwrap_or(usize::MAX),
+            None => width.saturating_mul(height),
         };
         if width.checked_mul(height) != Some(points) {
             let line = keys.get("POINTS").map_or(data_line, |p| p.0);
