@@ -9,7 +9,7 @@ pub mod ply;
 use std::path::Path;
 
 use crate::error::{Error, Result};
-use crate::ros2::{Header, PointCloud2, PointField};
+use crate::ros2::{Header, PointCloud2, PointField, datatype};
 
 /// A cloud read from a file: packed little-endian points, row by row.
 #[derive(Debug, Clone, PartialEq)]
@@ -41,6 +41,28 @@ impl CloudFile {
             is_dense: false,
         }
     }
+}
+
+/// `word` of an ascii scan file parsed as a value of PointField `datatype`, its little-endian
+/// bytes onto `out`; `Err` if it is not one.
+fn push_parsed(datatype: u8, word: &str, out: &mut Vec<u8>) -> std::result::Result<(), ()> {
+    macro_rules! put {
+        ($t:ty) => {
+            out.extend_from_slice(&word.parse::<$t>().map_err(|_| ())?.to_le_bytes())
+        };
+    }
+    match datatype {
+        datatype::INT8 => put!(i8),
+        datatype::UINT8 => put!(u8),
+        datatype::INT16 => put!(i16),
+        datatype::UINT16 => put!(u16),
+        datatype::INT32 => put!(i32),
+        datatype::UINT32 => put!(u32),
+        datatype::FLOAT32 => put!(f32),
+        datatype::FLOAT64 => put!(f64),
+        _ => return Err(()),
+    }
+    Ok(())
 }
 
 /// The kind of scan file at `path`, by its extension: `pcd` or `ply`.

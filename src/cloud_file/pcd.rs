@@ -5,7 +5,7 @@
 
 use std::path::Path;
 
-use super::{CloudFile, lzf};
+use super::{CloudFile, lzf, push_parsed};
 use crate::error::{Error, Result};
 use crate::ros2::{PointField, datatype};
 
@@ -351,9 +351,10 @@ fn ascii(
         }
         let mut values = words.iter();
         for f in &header.fields {
+            let datatype = f.datatype().expect("checked in the header");
             for _ in 0..f.count {
                 let word = values.next().expect("counted above");
-                encode_value(f, word, &mut out)
+                push_parsed(datatype, word, &mut out)
                     .map_err(|()| (line_no, format!("{word:?} is not a {} value", f.name)))?;
             }
         }
@@ -366,27 +367,6 @@ fn ascii(
         ));
     }
     Ok(out)
-}
-
-/// `word` as a little-endian value of `field`'s type, onto `out`.
-fn encode_value(field: &Field, word: &str, out: &mut Vec<u8>) -> std::result::Result<(), ()> {
-    macro_rules! put {
-        ($t:ty) => {
-            out.extend_from_slice(&word.parse::<$t>().map_err(|_| ())?.to_le_bytes())
-        };
-    }
-    match (field.kind, field.size) {
-        (b'I', 1) => put!(i8),
-        (b'U', 1) => put!(u8),
-        (b'I', 2) => put!(i16),
-        (b'U', 2) => put!(u16),
-        (b'I', 4) => put!(i32),
-        (b'U', 4) => put!(u32),
-        (b'F', 4) => put!(f32),
-        (b'F', 8) => put!(f64),
-        _ => return Err(()),
-    }
-    Ok(())
 }
 
 #[cfg(test)]

@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use super::CloudFile;
+use super::{CloudFile, push_parsed};
 use crate::error::{Error, Result};
 use crate::ros2::{PointField, datatype};
 
@@ -100,7 +100,7 @@ pub fn read(bytes: &[u8], path: &Path) -> Result<CloudFile> {
     }
     let body = &bytes[at..];
     let data = match format.as_str() {
-        "ascii" => ascii(body, &fields, points, line_no + 1).map_err(|(l, m)| parse(l, m))?,
+        "ascii" => ascii(body, &fields, points, step, line_no + 1).map_err(|(l, m)| parse(l, m))?,
         "binary_little_endian" | "binary_big_endian" => {
             let Some(raw) = body.get(..points * step) else {
                 return Err(Error::Dataset {
@@ -177,12 +177,12 @@ fn ascii(
     body: &[u8],
     fields: &[(String, u8, usize)],
     points: usize,
+    step: usize,
     first: usize,
 ) -> std::result::Result<Vec<u8>, (usize, String)> {
     let text = String::from_utf8_lossy(body);
     let mut lines = text.lines().enumerate();
     // Not more than the text could hold: the count is the file's word.
-    let step: usize = fields.iter().map(|f| f.2).sum();
     let mut out = Vec::with_capacity((points * step).min(body.len()));
     for read in 0..points {
         let Some((k, line)) = lines.next() else {
@@ -199,26 +199,8 @@ fn ascii(
             ));
         }
         for ((name, datatype, _), word) in fields.iter().zip(&words) {
-            macro_rules! put {
-                ($t:ty) => {
-                    out.extend_from_slice(
-                        &word
-                            .parse::<$t>()
-                            .map_err(|_| (first + k, format!("{word:?} is not a {name} value")))?
-                            .to_le_bytes(),
-                    )
-                };
-            }
-            match *datatype {
-                datatype::INT8 => put!(i8),
-                datatype::UINT8 => put!(u8),
-                datatype::INT16 => put!(i16),
-                datatype::UINT16 => put!(u16),
-                datatype::INT32 => put!(i32),
-                datatype::UINT32 => put!(u32),
-                datatype::FLOAT32 => put!(f32),
-                _ => put!(f64),
-            }
+            push_parsed(*datatype, word, &mut out)
+                .map_err(|()| (first + k, format!("{word:?} is not a {name} value")))?;
         }
     }
     Ok(out)

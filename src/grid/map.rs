@@ -227,7 +227,8 @@ impl TiledMap {
     }
 
     /// The known cells' bounding window and its cells, or `None` before any update.
-    pub fn grid(&self) -> Option<(GridWindow, Vec<i8>)> {
+    #[cfg(test)]
+    fn grid(&self) -> Option<(GridWindow, Vec<i8>)> {
         let window = self.window()?;
         let cells = super::gathered(window.len(), |out| self.cells(&window, out));
         Some((window, cells))
