@@ -129,12 +129,7 @@ mod tests {
                 .collect();
             for size in [0.5, 1.5] {
                 let by_bits = thinning.first_per_voxel(points.iter().copied(), size, 20.0);
-                let mut seen = FxHashSet::default();
-                let by_hash: Vec<_> = points
-                    .iter()
-                    .filter(|p| seen.insert(voxel_of(p, size)))
-                    .copied()
-                    .collect();
+                let by_hash = first_per_voxel(&points, size);
                 assert_eq!(by_bits, by_hash, "scan {scan}, size {size}");
             }
         }
