@@ -102,14 +102,6 @@ pub fn decode<'a, T: serde::Deserialize<'a>>(
     }
 }
 
-/// Whether a log's channels hold ROS 1 messages.
-pub fn is_ros1(summary: &mcap::Summary) -> bool {
-    summary
-        .channels
-        .values()
-        .any(|c| c.message_encoding == ros1::MESSAGE_ENCODING)
-}
-
 /// A cloud's header and its finite points in its own frame (into `points`, reused), or why
 /// not.
 pub fn decode_cloud(

@@ -18,6 +18,7 @@
 
 #![warn(missing_docs)]
 
+pub mod bag;
 pub mod cloud_file;
 pub mod convert;
 pub mod error;
@@ -33,10 +34,13 @@ pub mod output;
 pub mod png;
 pub mod pointcloud;
 pub mod process;
+pub mod profile;
 pub mod register;
 pub mod ros1;
 pub mod ros2;
+pub mod ros2_bag;
 pub mod scan_folder;
+pub mod source;
 pub mod synth;
 pub mod tf;
 pub mod trajectory;

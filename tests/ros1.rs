@@ -111,12 +111,71 @@ fn view_shows_the_scans_of_a_ros1_log() {
 }
 
 #[test]
-fn process_refuses_a_ros1_log_rather_than_mix_profiles() {
-    let Some(log) = ouster() else { return };
+fn process_keeps_a_ros1_log_ros1_and_mcap_ros1_decodes_every_message_it_writes() {
+    let (Some(python), Some(log)) = (python(), ouster()) else {
+        return;
+    };
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out.mcap");
-    let err = run_err(&["process", s(&log), "-o", s(&out)]);
-    assert!(err.contains("a ROS 1 log"), "{err}");
-    assert!(err.contains("os1-64-ros1.mcap"), "{err}");
-    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+    run_ok(&["process", s(&log), "-o", s(&out), "-q"]);
+    let info: serde_json::Value =
+        serde_json::from_str(&run_ok(&["info", s(&out), "--json"])).unwrap();
+    assert_eq!(info["profile"], "ros1");
+    for c in info["channels"].as_array().unwrap() {
+        assert_eq!(c["message_encoding"], "ros1", "{c}");
+        assert_eq!(c["schema_encoding"], "ros1msg", "{c}");
+    }
+    // Every message, the recording's and scanmap's, decodes with mcap-ros1-support.
+    let decoded: serde_json::Value =
+        serde_json::from_str(&run_python(&python, "grid_cells.py", &[s(&out)])).unwrap();
+    let total: u64 = decoded["decoded"]
+        .as_object()
+        .unwrap()
+        .values()
+        .map(|n| n.as_u64().unwrap())
+        .sum();
+    assert_eq!(total, info["messages"].as_u64().unwrap());
+    assert_eq!(decoded["decoded"]["nav_msgs/OccupancyGrid"], 3, "{decoded}");
+    assert_eq!(decoded["decoded"]["nav_msgs/Path"], 1, "{decoded}");
+    // The two scan grids and the map, in the clouds' own frame (the log has no world).
+    let grids = decoded["grids"].as_array().unwrap();
+    assert!(grids.iter().all(|g| g[3] == "os1_sensor"), "{grids:?}");
+    // scanmap's PointCloud2 text is the recording's own, byte for byte: one schema serves
+    // the copied clouds and the new ones.
+    let schemas: Vec<_> = LogReader::open(&out)
+        .unwrap()
+        .summary()
+        .schemas
+        .values()
+        .filter(|s| s.name == "sensor_msgs/PointCloud2")
+        .map(|s| s.id)
+        .collect();
+    assert_eq!(schemas.len(), 1, "{schemas:?}");
+}
+
+#[test]
+fn ros1_definitions_are_those_rosbag_recorded() {
+    let Some(log) = ouster() else { return };
+    let reader = LogReader::open(&log).unwrap();
+    for name in ["sensor_msgs/PointCloud2", "tf2_msgs/TFMessage"] {
+        let recorded = reader
+            .summary()
+            .schemas
+            .values()
+            .find(|s| s.name == name)
+            .unwrap();
+        let ours = scanmap::ros1::full_definition(name).unwrap();
+        assert_eq!(ours.as_bytes(), &recorded.data[..], "{name}");
+        let channel = reader
+            .summary()
+            .channels
+            .values()
+            .find(|c| c.schema.as_ref().is_some_and(|s| s.name == name))
+            .unwrap();
+        assert_eq!(
+            scanmap::ros1::md5sum(name).as_ref(),
+            channel.metadata.get("md5sum"),
+            "{name}"
+        );
+    }
 }

@@ -15,7 +15,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use scanmap::convert::{ConvertParams, ConvertSummary, Dataset, convert};
 use scanmap::kitti::{Sequence, SequenceOptions};
-use scanmap::mcap_io::{Compression, WriterParams, log_info};
+use scanmap::mcap_io::{Compression, WriterParams};
 use scanmap::odometry::OdometryParams;
 use scanmap::process::{
     Event, MapperParams, Method, PoseMode, ProcessParams, ProcessSummary, process_observed,
@@ -606,16 +606,7 @@ fn run_process(args: ProcessArgs) -> Result<ExitCode> {
 }
 
 fn run_info(args: InfoArgs) -> Result<ExitCode> {
-    if args.file.is_dir() {
-        bail!("{} is a folder, not an MCAP file", args.file.display());
-    }
-    let file = std::fs::File::open(&args.file)
-        .with_context(|| format!("cannot open {}", args.file.display()))?;
-    // SAFETY: the map is read-only and lives only for this call; a file truncated underneath
-    // it would fault, as with any memory-mapped reader (the mcap CLI does the same).
-    let bytes = unsafe { memmap2::Mmap::map(&file) }
-        .with_context(|| format!("cannot map {}", args.file.display()))?;
-    let info = log_info(&bytes, &args.file)?;
+    let info = scanmap::source::info(&args.file)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&info)?);
     } else {

@@ -39,7 +39,7 @@ pub struct ChunkInfo {
 }
 
 /// A summary of a log, in the spirit of `mcap info`.
-#[derive(Debug, Clone, serde::Serialize)]
+#[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct LogInfo {
     /// File size.
     pub file_bytes: u64,
@@ -59,8 +59,8 @@ pub struct LogInfo {
     pub channels: Vec<ChannelInfo>,
     /// By compression name (`zstd`, `lz4`, `none`).
     pub compression: BTreeMap<String, ChunkInfo>,
-    /// For a log without a usable summary, read by scanning its records: what the scan found
-    /// (where it is cut, what was damaged). Empty for a sound log.
+    /// For a log without a usable summary or index, read by scanning its records: what the
+    /// scan found (where it is cut, what was damaged). Empty for a sound log.
     pub recovered: Vec<String>,
 }
 
@@ -84,22 +84,6 @@ pub fn log_info(bytes: &[u8], path: &Path) -> Result<LogInfo> {
         Ok(Some(summary)) => summary,
         Ok(None) | Err(_) => return scanned_info(bytes.len() as u64, path, profile, library),
     };
-    let stats = summary.stats.clone().unwrap_or_default();
-    let duration_s = stats
-        .message_end_time
-        .saturating_sub(stats.message_start_time) as f64
-        / 1e9;
-
-    let mut channels: Vec<ChannelInfo> = summary
-        .channels
-        .values()
-        .map(|c| {
-            let messages = stats.channel_message_counts.get(&c.id).copied();
-            channel_info(c, messages.unwrap_or(0), duration_s)
-        })
-        .collect();
-    channels.sort_by(|a, b| a.topic.cmp(&b.topic).then(a.id.cmp(&b.id)));
-
     let mut compression: BTreeMap<String, ChunkInfo> = BTreeMap::new();
     for chunk in &summary.chunk_indexes {
         let name = if chunk.compression.is_empty() {
@@ -112,22 +96,46 @@ pub fn log_info(bytes: &[u8], path: &Path) -> Result<LogInfo> {
         entry.compressed_bytes += chunk.compressed_size;
         entry.uncompressed_bytes += chunk.uncompressed_size;
     }
-    for entry in compression.values_mut() {
-        entry.ratio = entry.uncompressed_bytes as f64 / entry.compressed_bytes.max(1) as f64;
-    }
-
-    Ok(LogInfo {
+    let what = LogInfo {
         file_bytes: bytes.len() as u64,
         profile,
         library,
+        compression,
+        ..Default::default()
+    };
+    Ok(summary_info(&summary, what))
+}
+
+/// `what` (file size, profile, library, chunks, recovery notes) completed from a log's
+/// summary: its messages, time range and channels, and the chunks' ratios.
+pub fn summary_info(summary: &mcap::Summary, what: LogInfo) -> LogInfo {
+    let stats = summary.stats.clone().unwrap_or_default();
+    let duration_s = stats
+        .message_end_time
+        .saturating_sub(stats.message_start_time) as f64
+        / 1e9;
+    let mut channels: Vec<ChannelInfo> = summary
+        .channels
+        .values()
+        .map(|c| {
+            let messages = stats.channel_message_counts.get(&c.id).copied();
+            channel_info(c, messages.unwrap_or(0), duration_s)
+        })
+        .collect();
+    channels.sort_by(|a, b| a.topic.cmp(&b.topic).then(a.id.cmp(&b.id)));
+    let mut compression = what.compression;
+    for entry in compression.values_mut() {
+        entry.ratio = entry.uncompressed_bytes as f64 / entry.compressed_bytes.max(1) as f64;
+    }
+    LogInfo {
         messages: stats.message_count,
         start_ns: stats.message_start_time,
         end_ns: stats.message_end_time,
         duration_s,
         channels,
         compression,
-        recovered: Vec::new(),
-    })
+        ..what
+    }
 }
 
 /// What a log without a usable summary holds, by scanning its records.

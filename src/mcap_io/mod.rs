@@ -7,7 +7,7 @@ mod reader;
 mod recover;
 mod writer;
 
-pub use info::{ChannelInfo, ChunkInfo, LogInfo, log_info};
+pub use info::{ChannelInfo, ChunkInfo, LogInfo, log_info, summary_info};
 pub use reader::{InputMessage, LogEvent, LogReader, RawChunk};
 pub use recover::ScanReport;
 pub use writer::{Compression, LogWriter, WriterParams};

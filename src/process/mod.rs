@@ -33,14 +33,15 @@ pub use odometry_poses::ODOMETRY_FRAME;
 pub use poses::PoseMode;
 pub use tf_poses::{MAX_TF_WAIT_NS, MAX_WAITING};
 
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::grid::GridWindow;
 use crate::input;
 use crate::math::Isometry;
-use crate::mcap_io::{LogReader, WriterParams};
+use crate::mcap_io::WriterParams;
 use crate::names::GridKind;
 use crate::odometry::OdometryParams;
 use crate::pointcloud::Point;
+use crate::source::Source;
 use crate::tf::TfParams;
 use crate::trajectory::TrajectoryFormat;
 use pipeline::Run;
@@ -231,16 +232,7 @@ pub fn process_observed<'a>(
     observer: Option<&'a mut dyn Observer>,
 ) -> Result<ProcessSummary> {
     let started = Instant::now();
-    let reader = LogReader::open_or_recover(input, params.strict)?;
-    if input::is_ros1(reader.summary()) {
-        // Its new topics would be ROS 2 messages in a ROS 1 log.
-        return Err(Error::Log {
-            path: input.into(),
-            message: "a ROS 1 log (message encoding ros1): process writes ROS 2 messages only \
-                      for now; view and info read it"
-                .into(),
-        });
-    }
+    let reader = Source::open(input, params.strict)?;
     let topic = input::choose_cloud_topic(reader.summary(), params.cloud_topic.as_deref(), input)?;
     let total = message_count(reader.summary(), &topic);
     let mut run = Run::start(&reader, output, params, topic, observer, events)?;

@@ -15,6 +15,7 @@ use crate::mcap_io::LogWriter;
 use crate::names::{self, GridKind};
 use crate::png::TopView;
 use crate::pointcloud::{self, Point};
+use crate::profile::Profile;
 use crate::ros2::{
     self, Header, OccupancyGrid, Odometry, Path as PathMsg, PointCloud2, PoseStamped,
     PoseWithCovariance, TFMessage, Time, TransformStamped, Twist, TwistWithCovariance,
@@ -156,8 +157,7 @@ impl<'p> Outputs<'p> {
         };
         let pose = &matched.estimate.pose;
         let message = odometry_message(header.clone(), frame, pose, matched);
-        self.log
-            .write(odometry, at.log_time, &ros2::cdr::encode(&message)?)?;
+        self.log.write_message(odometry, at.log_time, &message)?;
         let transform = TFMessage {
             transforms: vec![TransformStamped {
                 header,
@@ -165,8 +165,7 @@ impl<'p> Outputs<'p> {
                 transform: pose.into(),
             }],
         };
-        self.log
-            .write(tf, at.log_time, &ros2::cdr::encode(&transform)?)?;
+        self.log.write_message(tf, at.log_time, &transform)?;
         self.added += 2;
         Ok(())
     }
@@ -199,7 +198,7 @@ impl<'p> Outputs<'p> {
         window: &GridWindow,
         cells: &mut dyn FnMut(&mut Bands<'_>) -> std::io::Result<()>,
     ) -> Result<()> {
-        let head = grid_head(window, world, at.stamp)?;
+        let head = grid_head(self.log.profile(), window, world, at.stamp)?;
         let channel = self.channels.grids[&kind];
         self.log.write_with(
             channel,
@@ -244,7 +243,8 @@ impl<'p> Outputs<'p> {
             observer.map_points(at.index, at.stamp.to_nanos(), points)?;
         }
         let cloud = pointcloud::xyzi_cloud(points, world, at.stamp);
-        let data = ros2::cdr::encode_with_capacity(&cloud, points.len() * 16 + 256)?;
+        let profile = self.log.profile();
+        let data = profile.encode_with_capacity(&cloud, points.len() * 16 + 256)?;
         self.log
             .write(self.channels.map_points, at.log_time, &data)?;
         self.added += 1;
@@ -304,11 +304,11 @@ impl<'p> Outputs<'p> {
     }
 }
 
-/// The CDR encoding of an `OccupancyGrid` of `window` up to its cells: it ends with their
-/// count.
-fn grid_head(window: &GridWindow, world: &str, stamp: Time) -> Result<Vec<u8>> {
-    let mut head = ros2::cdr::encode(&window.to_message(Vec::new(), world, stamp))?;
-    // An empty sequence ends the encoding with its count, aligned, and nothing after.
+/// The encoding of an `OccupancyGrid` of `window` in `profile`, up to its cells: it ends with
+/// their count.
+fn grid_head(profile: Profile, window: &GridWindow, world: &str, stamp: Time) -> Result<Vec<u8>> {
+    let mut head = profile.encode(&window.to_message(Vec::new(), world, stamp))?;
+    // An empty sequence ends the encoding with its count (aligned, in CDR), and nothing after.
     head.truncate(head.len() - 4);
     let count = u32::try_from(window.len()).expect("a grid's cells are counted in 32 bits");
     head.extend_from_slice(&count.to_le_bytes());
@@ -331,13 +331,19 @@ mod tests {
             sec: 12,
             nanosec: 345,
         };
-        for (width, world) in [(1, "odom"), (7, "world"), (400, "a_longer_frame_name")] {
-            let window = GridWindow::spanning((-3, 5), (width - 4, 9), 0.2);
-            let cells: Vec<i8> = (0..window.len()).map(|k| (k % 101) as i8).collect();
-            let mut pieces = grid_head(&window, world, stamp).unwrap();
-            pieces.extend(cells.iter().map(|&c| c as u8));
-            let whole = ros2::cdr::encode(&window.to_message(cells, world, stamp)).unwrap();
-            assert_eq!(pieces, whole, "{width} × 5 in {world}");
+        for profile in [Profile::Ros2, Profile::Ros1] {
+            for (width, world) in [(1, "odom"), (7, "world"), (400, "a_longer_frame_name")] {
+                let window = GridWindow::spanning((-3, 5), (width - 4, 9), 0.2);
+                let cells: Vec<i8> = (0..window.len()).map(|k| (k % 101) as i8).collect();
+                let mut pieces = grid_head(profile, &window, world, stamp).unwrap();
+                pieces.extend(cells.iter().map(|&c| c as u8));
+                let whole = profile.encode(&window.to_message(cells, world, stamp));
+                assert_eq!(
+                    pieces,
+                    whole.unwrap(),
+                    "{profile:?}: {width} × 5 in {world}"
+                );
+            }
         }
     }
 

@@ -5,8 +5,9 @@
 use std::collections::BTreeMap;
 
 use crate::error::Result;
-use crate::mcap_io::{InputMessage, LogReader, LogWriter, RawChunk};
+use crate::mcap_io::{InputMessage, LogWriter, RawChunk};
 use crate::names;
+use crate::source::Source;
 
 /// The copy of the input's channels in the output.
 pub(super) struct Passthrough {
@@ -21,11 +22,7 @@ pub(super) struct Passthrough {
 impl Passthrough {
     /// Copies the input's schemas and channels (but earlier `/scanmap/` output, with a warning
     /// in `warnings`) into `log`, under their own ids if whole chunks are copied.
-    pub fn new(
-        reader: &LogReader,
-        log: &mut LogWriter,
-        warnings: &mut Vec<String>,
-    ) -> Result<Self> {
+    pub fn new(reader: &Source, log: &mut LogWriter, warnings: &mut Vec<String>) -> Result<Self> {
         let summary = reader.summary();
         let whole_chunks = reader.has_chunk_indexes() && !has_earlier_output(summary);
         let ids = copy_channels(log, summary, whole_chunks, warnings)?;

@@ -13,7 +13,7 @@ use super::outputs::{Outputs, ScanTime};
 use super::passthrough::Passthrough;
 use super::pictures::PictureDir;
 use super::poses::{PoseSource, Posed};
-use super::prepare::{Buffers, IN_FLIGHT, Pending, Prepared, ToVoxels, prepare};
+use super::prepare::{Buffers, Encoding, IN_FLIGHT, Pending, Prepared, ToVoxels, prepare};
 use super::tf_poses::Waiting;
 use super::voxel_worker::{VoxelParams, VoxelWorker};
 use super::{Event, Observer, OdometrySummary, ProcessParams, ProcessSummary};
@@ -21,10 +21,12 @@ use crate::error::{Error, Result};
 use crate::grid::mapper::Mapper;
 use crate::input;
 use crate::math::Isometry;
-use crate::mcap_io::{InputMessage, LogEvent, LogReader, LogWriter};
+use crate::mcap_io::{InputMessage, LogEvent, LogWriter, WriterParams};
 use crate::names;
 use crate::output::{AtomicFile, Writeback};
+use crate::profile::Profile;
 use crate::ros2::{Header, PoseStamped};
+use crate::source::Source;
 use crate::trajectory;
 
 /// A posed scan on its way through the thread pool.
@@ -76,7 +78,7 @@ impl<'p> Run<'p> {
     /// Starts the output at `output`: the pictures' folder, the copied channels and the added
     /// ones. Warnings so far (the input's recovery, dropped topics) go to `events`.
     pub fn start(
-        reader: &LogReader,
+        reader: &Source,
         output: &Path,
         params: &'p ProcessParams,
         cloud_topic: String,
@@ -97,11 +99,14 @@ impl<'p> Run<'p> {
             }
             None => None,
         };
-        let mut log = LogWriter::create(output, &params.writer)?;
-        let mut warnings: Vec<String> = reader.recovered().map_or_else(Vec::new, |r| {
-            let at = |w: &String| format!("{}: {w}", input.display());
-            r.warnings.iter().map(at).collect()
-        });
+        // The output keeps the input's profile: its new topics are in the same encoding.
+        let writer = WriterParams {
+            profile: Profile::of(reader.summary()),
+            ..params.writer.clone()
+        };
+        let mut log = LogWriter::create(output, &writer)?;
+        let at = |w: &String| format!("{}: {w}", input.display());
+        let mut warnings: Vec<String> = reader.warnings().iter().map(at).collect();
         let passthrough = Passthrough::new(reader, &mut log, &mut warnings)?;
         let resolution = params.mapper.resolution;
         let mut out = Outputs::new(log, &params.mapper.windows, pictures, resolution, observer)?;
@@ -288,23 +293,18 @@ impl<'p> Run<'p> {
             .then(|| (cloud.frame.clone(), self.poses.fixed_below(&cloud.frame)));
         let (sender, prepared) = sync_channel(1);
         let (mapper, frame) = (self.params.mapper.clone(), world.clone());
-        let bytes = self.buffers.bytes.pop().unwrap_or_default();
-        let hash = self.out.log.is_uncompressed();
+        let encoding = Encoding {
+            profile: self.out.log.profile(),
+            bytes: self.buffers.bytes.pop().unwrap_or_default(),
+            hash: self.out.log.is_uncompressed(),
+        };
         let voxels = ToVoxels {
             feed: self.voxels.feed(),
             scan: self.counts.scans + self.in_flight.len() + 1,
             keep: self.out.observer.is_some(),
         };
         rayon::spawn(move || {
-            let prepared = prepare(
-                cloud,
-                world_from_sensor,
-                &frame,
-                &mapper,
-                bytes,
-                hash,
-                voxels,
-            );
+            let prepared = prepare(cloud, world_from_sensor, &frame, &mapper, encoding, voxels);
             let _ = sender.send(prepared);
         });
         self.in_flight.push_back(InFlight {

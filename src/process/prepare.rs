@@ -7,8 +7,9 @@ use crate::error::Result;
 use crate::grid::mapper::{self, MapperParams, Observation};
 use crate::math::{Isometry, Point3};
 use crate::pointcloud::{self, Point};
+use crate::profile::Profile;
 use crate::register::register;
-use crate::ros2::{self, Time};
+use crate::ros2::Time;
 
 /// Scans registered and observed ahead of the one being finished: enough to keep both cores
 /// busy while the map takes scans in order, few enough to bound memory.
@@ -73,17 +74,29 @@ pub(super) struct ToVoxels {
     pub keep: bool,
 }
 
-/// Registers `cloud` with `world_from_sensor`, encodes it in `bytes` (reused), observes it for
-/// the grids, hashes the encoding if `hash`, and hands its points on to the voxel map.
+/// How [`prepare`] encodes the registered cloud: in `profile`, into `bytes` (reused), its CRC
+/// taken if `hash`.
+pub(super) struct Encoding {
+    pub profile: Profile,
+    pub bytes: Vec<u8>,
+    pub hash: bool,
+}
+
+/// Registers `cloud` with `world_from_sensor`, encodes it, observes it for the grids, and
+/// hands its points on to the voxel map.
 pub(super) fn prepare(
     cloud: Pending,
     world_from_sensor: Isometry,
     world: &str,
     mapper: &MapperParams,
-    mut bytes: Vec<u8>,
-    hash: bool,
+    encoding: Encoding,
     voxels: ToVoxels,
 ) -> Prepared {
+    let Encoding {
+        profile,
+        mut bytes,
+        hash,
+    } = encoding;
     let mut points = cloud.points;
     register(&mut points, &world_from_sensor);
     let sensor = Point3::from(world_from_sensor.translation.vector);
@@ -91,7 +104,7 @@ pub(super) fn prepare(
     let message = pointcloud::xyzi_cloud(&points, world, cloud.stamp);
     bytes.clear();
     bytes.reserve_exact(points.len() * 16 + 256);
-    let registered = ros2::cdr::encode_into(&message, &mut bytes).map(|()| bytes);
+    let registered = profile.encode_into(&message, &mut bytes).map(|()| bytes);
     // While the encoding is in this core's cache.
     let registered_crc = match (&registered, hash) {
         (Ok(bytes), true) => {

@@ -13,10 +13,11 @@ use super::logger::{LoggerParams, SceneLogger, Sink};
 use crate::error::{Error, Result};
 use crate::grid::GridWindow;
 use crate::input;
-use crate::mcap_io::{InputMessage, LogEvent, LogReader};
+use crate::mcap_io::{InputMessage, LogEvent};
 use crate::names::{self, GridKind};
 use crate::register::register;
 use crate::ros2::{self, OccupancyGrid, Odometry, PointCloud2, RosMessage};
+use crate::source::Source;
 use crate::tf::{TfBuffer, TfParams};
 
 /// Threads reading and decompressing chunks ahead: logging leaves a core idle, and two keep
@@ -73,7 +74,7 @@ pub fn view(
     warn: &mut dyn FnMut(&str),
 ) -> Result<ViewSummary> {
     let started = Instant::now();
-    let reader = LogReader::open_or_recover(input, false)?;
+    let reader = Source::open(input, false)?;
     let cloud_topic =
         input::choose_cloud_topic(reader.summary(), params.cloud_topic.as_deref(), input)?;
     let processed = reader
@@ -86,7 +87,7 @@ pub fn view(
         warn(&message);
         warnings.push(message);
     };
-    for w in reader.recovered().map_or(&[][..], |r| &r.warnings[..]) {
+    for w in reader.warnings() {
         note(format!("{}: {w}", input.display()), &mut warnings);
     }
 

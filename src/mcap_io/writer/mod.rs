@@ -1,5 +1,6 @@
-//! A ROS 2 MCAP writer: profile `ros2`, `ros2msg` schemas byte-identical to rosbag2's, `cdr`
-//! messages, chunked, indexed and summarised, written atomically.
+//! An MCAP writer of ROS logs, in either profile ([`Profile`]): for ROS 2, `ros2msg` schemas
+//! byte-identical to rosbag2's and `cdr` messages; for ROS 1, rosbag's `ros1msg` texts and
+//! `ros1` messages. Chunked, indexed and summarised, written atomically.
 //!
 //! Chunks are compressed on worker threads while the next chunk fills, and written in order. The
 //! records are the `mcap` crate's own ([`mcap::records`]), laid out as its writer lays them
@@ -17,7 +18,8 @@ use mcap::records::{self, MessageIndexEntry, op};
 
 use crate::error::{Error, Result};
 use crate::output::AtomicFile;
-use crate::ros2::{self, RosMessage, schema};
+use crate::profile::Profile;
+use crate::ros2::RosMessage;
 use records_bytes::{body, push_message_head, push_record, schema_record};
 use seal::{Body, OpenChunk, SealedChunk, seal};
 use sink::Sink;
@@ -67,6 +69,10 @@ pub struct WriterParams {
     pub chunk_size: u64,
     /// Chunks compressed at once. Default: the number of CPUs.
     pub threads: usize,
+    /// The ROS profile of the log: its header's, and that of the messages
+    /// [`add_channel`](LogWriter::add_channel) and
+    /// [`write_message`](LogWriter::write_message) write. Default ROS 2.
+    pub profile: Profile,
 }
 
 impl Default for WriterParams {
@@ -76,6 +82,7 @@ impl Default for WriterParams {
             compression_level: 0,
             chunk_size: 4 << 20,
             threads: std::thread::available_parallelism().map_or(2, |n| n.get()),
+            profile: Profile::Ros2,
         }
     }
 }
@@ -120,7 +127,7 @@ impl LogWriter {
         };
         let mut head = mcap::MAGIC.to_vec();
         let header = records::Header {
-            profile: ros2::PROFILE.into(),
+            profile: params.profile.name().into(),
             library: concat!("scanmap ", env!("CARGO_PKG_VERSION")).into(),
         };
         push_record(&mut head, op::HEADER, &body(&header));
@@ -300,12 +307,22 @@ impl LogWriter {
         *self.message_counts.entry(channel_id).or_insert(0) += 1;
     }
 
-    /// Registers a channel of message type `M` on `topic` (and `M`'s schema, once).
+    /// Registers a channel of message type `M` on `topic` (and `M`'s schema, once), in the
+    /// log's profile.
     pub fn add_channel<M: RosMessage>(&mut self, topic: &str) -> Result<u16> {
-        let text = schema::full_definition(M::TYPE_NAME)
+        let profile = self.params.profile;
+        let text = profile
+            .schema(M::TYPE_NAME)
             .expect("scanmap ships the definition of every type it writes");
-        let schema_id = self.add_schema(M::TYPE_NAME, ros2::SCHEMA_ENCODING, text.as_bytes());
-        self.add_raw_channel(topic, schema_id, ros2::MESSAGE_ENCODING, &BTreeMap::new())
+        let name = profile.type_name(M::TYPE_NAME);
+        let schema_id = self.add_schema(&name, profile.schema_encoding(), text.as_bytes());
+        let metadata = profile.channel_metadata(M::TYPE_NAME);
+        self.add_raw_channel(topic, schema_id, profile.message_encoding(), &metadata)
+    }
+
+    /// The log's ROS profile.
+    pub fn profile(&self) -> Profile {
+        self.params.profile
     }
 
     /// Writes one encoded message with log time = publish time = `time_ns`, numbered in its
@@ -476,14 +493,14 @@ impl LogWriter {
         Ok(())
     }
 
-    /// Encodes `message` as CDR and writes it.
+    /// Encodes `message` in the log's profile and writes it.
     pub fn write_message<M: RosMessage + serde::Serialize>(
         &mut self,
         channel_id: u16,
         time_ns: u64,
         message: &M,
     ) -> Result<()> {
-        let data = ros2::cdr::encode(message)?;
+        let data = self.params.profile.encode(message)?;
         self.write(channel_id, time_ns, &data)
     }
 

@@ -1,19 +1,10 @@
-//! ROS 1 messages (`ros1` message encoding, what rosbag and `mcap convert` of a `.bag` hold),
-//! decoded into the same types as ROS 2's ([`crate::ros2::msgs`]).
-//!
-//! The ROS 1 wire format: little-endian, no alignment and no encapsulation header; a string is
-//! its byte count (`uint32`) and its bytes, without a terminating NUL; a variable-length array
-//! its element count and its elements; a fixed-length array its elements; `time` two `uint32`
-//! (seconds, nanoseconds). The types differ from ROS 2's only in `std_msgs/Header`, which
-//! starts with a `uint32 seq`: it is read and dropped.
+//! Decoding ROS 1 messages into the same types as ROS 2's. `std_msgs/Header`'s `seq` is read
+//! and dropped.
 
 use serde::Deserialize;
 use serde::de::{self, DeserializeSeed, SeqAccess, Visitor};
 
 use crate::error::{Error, Result};
-
-/// The MCAP message encoding of ROS 1 messages.
-pub const MESSAGE_ENCODING: &str = "ros1";
 
 /// Decodes a ROS 1 message of type `type_name` (named in errors). Declared lengths are checked
 /// against the bytes present before anything is allocated for them, and every byte must be
