@@ -1,9 +1,11 @@
-//! `scanmap convert`: a dataset (a KITTI sequence, or a folder of PCD or PLY scans) into one
-//! ROS 2 MCAP log.
+//! `scanmap convert`: a dataset (a KITTI odometry sequence, a KITTI raw drive, or a folder of
+//! PCD or PLY scans) into one ROS 2 MCAP log.
 //!
-//! Per scan, in this order and all at the scan's time: `/tf` (world → sensor), the pose, then
-//! the cloud. A KITTI sequence's `/tf_static` (velodyne → camera_0) comes once, first. A reader
-//! thread loads and encodes the next scans while the writer compresses.
+//! Per scan, in this order and all at the scan's time: `/tf` (world → sensor), the pose, what
+//! the dataset recorded beside the scan (a raw drive's GPS fix and IMU, at their own times),
+//! then the cloud. A fixed transform (a KITTI sequence's velodyne → camera_0, a raw drive's
+//! velo_link → imu_link) comes once, first, on `/tf_static`. A reader thread loads and encodes
+//! the next scans while the writer compresses.
 
 use std::path::{Path, PathBuf};
 use std::sync::mpsc;
@@ -12,14 +14,19 @@ use std::time::Instant;
 use crate::cloud_file;
 use crate::error::{Error, Result};
 use crate::kitti::{self, ScanFile, Sequence};
+use crate::kitti_raw::RawDrive;
 use crate::math::Isometry;
 use crate::mcap_io::{LogWriter, WriterParams};
 use crate::names::{
-    CAMERA_FRAME, CLOUD_TOPIC, LIDAR_FRAME, POSE_TOPIC, SCAN_FRAME, SCANS_CLOUD_TOPIC,
-    SCANS_POSE_TOPIC, TF_STATIC_TOPIC, TF_TOPIC, WORLD_FRAME,
+    CAMERA_FRAME, CLOUD_TOPIC, GPS_FIX_TOPIC, IMU_FRAME, IMU_TOPIC, LIDAR_FRAME, POSE_TOPIC,
+    RAW_CLOUD_TOPIC, RAW_POSE_TOPIC, SCAN_FRAME, SCANS_CLOUD_TOPIC, SCANS_POSE_TOPIC,
+    TF_STATIC_TOPIC, TF_TOPIC, WORLD_FRAME,
 };
 use crate::pointcloud;
-use crate::ros2::{self, Header, PointCloud2, PoseStamped, TFMessage, Time, TransformStamped};
+use crate::ros2::{
+    self, Header, Imu, NavSatFix, NavSatStatus, PointCloud2, PoseStamped, TFMessage, Time,
+    TransformStamped,
+};
 use crate::scan_folder::ScanFolder;
 
 /// What `convert` reads: scans in order, each with a time and perhaps a pose.
@@ -32,6 +39,11 @@ pub trait Dataset: Sync {
     }
     /// Seconds from the start of scan `index`.
     fn time_of(&self, index: usize) -> f64;
+    /// The log time of scan `index` in ns, for a log that starts at `start_ns`: start plus
+    /// [`time_of`](Self::time_of), for a dataset whose times are relative.
+    fn time_ns(&self, index: usize, start_ns: u64) -> u64 {
+        start_ns.saturating_add((self.time_of(index) * 1e9).round() as u64)
+    }
     /// The sensor's pose in the world at scan `index`, if the dataset has poses.
     fn world_from_sensor(&self, index: usize) -> Option<Isometry>;
     /// Scan `index` read and encoded as a PointCloud2 at `stamp`.
@@ -42,6 +54,24 @@ pub trait Dataset: Sync {
     fn fixed(&self) -> Option<(&'static str, &'static str, Isometry)>;
     /// What was missing and replaced by a default.
     fn warnings(&self) -> &[String];
+    /// The topics the dataset records beside its scans, and their types.
+    fn beside(&self) -> &'static [(&'static str, Beside)] {
+        &[]
+    }
+    /// What it recorded beside scan `index`: per topic of [`beside`](Self::beside), by its
+    /// place there, a message (log time in ns, CDR).
+    fn beside_messages(&self, _index: usize) -> Result<Vec<(usize, u64, Vec<u8>)>> {
+        Ok(Vec::new())
+    }
+}
+
+/// A type of message recorded beside the scans.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Beside {
+    /// `sensor_msgs/NavSatFix`.
+    NavSatFix,
+    /// `sensor_msgs/Imu`.
+    Imu,
 }
 
 impl Dataset for Sequence {
@@ -58,7 +88,7 @@ impl Dataset for Sequence {
     }
 
     fn encode(&self, index: usize, stamp: Time) -> Result<EncodedScan> {
-        let scan = read_and_encode(&self.scans[index], stamp)?;
+        let scan = read_and_encode(&self.scans[index], stamp, LIDAR_FRAME)?;
         Ok(EncodedScan { index, ..scan })
     }
 
@@ -99,6 +129,7 @@ impl Dataset for ScanFolder {
             points: cloud.width * cloud.height,
             bytes: cloud.data.len(),
             cloud_cdr: ros2::cdr::encode_with_capacity(&message, cloud.data.len() + 256)?,
+            beside: Vec::new(),
         })
     }
 
@@ -112,6 +143,99 @@ impl Dataset for ScanFolder {
 
     fn warnings(&self) -> &[String] {
         &self.warnings
+    }
+}
+
+impl Dataset for RawDrive {
+    fn len(&self) -> usize {
+        self.scans.len()
+    }
+
+    fn time_of(&self, index: usize) -> f64 {
+        (self.scan_times_ns[index] - self.scan_times_ns[0].min(self.scan_times_ns[index])) as f64
+            * 1e-9
+    }
+
+    /// The drive's own times, to the nanosecond, whatever the start.
+    fn time_ns(&self, index: usize, _start_ns: u64) -> u64 {
+        self.scan_times_ns[index]
+    }
+
+    fn world_from_sensor(&self, index: usize) -> Option<Isometry> {
+        Some(self.world_from_velo[index])
+    }
+
+    fn encode(&self, index: usize, stamp: Time) -> Result<EncodedScan> {
+        let file = ScanFile {
+            frame: index,
+            path: self.scans[index].clone(),
+        };
+        let scan = read_and_encode(&file, stamp, crate::names::VELO_FRAME)?;
+        Ok(EncodedScan { index, ..scan })
+    }
+
+    fn names(&self) -> (&'static str, &'static str, &'static str) {
+        (RAW_CLOUD_TOPIC, RAW_POSE_TOPIC, crate::names::VELO_FRAME)
+    }
+
+    fn fixed(&self) -> Option<(&'static str, &'static str, Isometry)> {
+        Some((crate::names::VELO_FRAME, IMU_FRAME, self.velo_from_imu))
+    }
+
+    fn warnings(&self) -> &[String] {
+        &[]
+    }
+
+    fn beside(&self) -> &'static [(&'static str, Beside)] {
+        &[(GPS_FIX_TOPIC, Beside::NavSatFix), (IMU_TOPIC, Beside::Imu)]
+    }
+
+    /// The OXTS record of the scan as kitti2bag writes it: a GPS fix (status fix, GPS, the
+    /// position accuracy as east and north variance) and the IMU's orientation in the
+    /// East-North-Up world, angular rate and acceleration in its own frame.
+    fn beside_messages(&self, index: usize) -> Result<Vec<(usize, u64, Vec<u8>)>> {
+        let (record, time_ns) = (&self.oxts[index], self.oxts_times_ns[index]);
+        let header = Header {
+            stamp: Time::from_nanos(time_ns),
+            frame_id: IMU_FRAME.into(),
+        };
+        let variance = record.pos_accuracy * record.pos_accuracy;
+        let fix = NavSatFix {
+            header: header.clone(),
+            status: NavSatStatus {
+                status: 0,
+                service: 1,
+            },
+            latitude: record.lat,
+            longitude: record.lon,
+            altitude: record.alt,
+            position_covariance: [variance, 0.0, 0.0, 0.0, variance, 0.0, 0.0, 0.0, 0.0],
+            position_covariance_type: 1,
+        };
+        let vector = |v: [f64; 3]| ros2::Vector3 {
+            x: v[0],
+            y: v[1],
+            z: v[2],
+        };
+        let q = record.orientation();
+        let imu = Imu {
+            header,
+            orientation: ros2::Quaternion {
+                x: q.i,
+                y: q.j,
+                z: q.k,
+                w: q.w,
+            },
+            orientation_covariance: [0.0; 9],
+            angular_velocity: vector(record.rate_flu),
+            angular_velocity_covariance: [0.0; 9],
+            linear_acceleration: vector(record.accel_flu),
+            linear_acceleration_covariance: [0.0; 9],
+        };
+        Ok(vec![
+            (0, time_ns, ros2::cdr::encode(&fix)?),
+            (1, time_ns, ros2::cdr::encode(&imu)?),
+        ])
     }
 }
 
@@ -155,17 +279,19 @@ pub struct EncodedScan {
     pub bytes: usize,
     /// The PointCloud2, CDR-encoded.
     pub cloud_cdr: Vec<u8>,
+    /// What the dataset recorded beside the scan (see [`Dataset::beside_messages`]).
+    pub beside: Vec<(usize, u64, Vec<u8>)>,
 }
 
-/// A KITTI scan's bytes as a PointCloud2 in the LiDAR frame, CDR-encoded: the point data is the
-/// `.bin` file's bytes unchanged.
-pub fn encode_kitti_cloud(bytes: &[u8], stamp: Time) -> Result<Vec<u8>> {
+/// A KITTI scan's bytes as a PointCloud2 in `frame`, CDR-encoded: the point data is the `.bin`
+/// file's bytes unchanged.
+pub fn encode_kitti_cloud(bytes: &[u8], stamp: Time, frame: &str) -> Result<Vec<u8>> {
     let points = bytes.len() / kitti::POINT_BYTES;
     let is_dense = kitti::scan_points(bytes).all(|p| p.iter().all(|v| v.is_finite()));
     let cloud = PointCloud2 {
         header: Header {
             stamp,
-            frame_id: LIDAR_FRAME.into(),
+            frame_id: frame.into(),
         },
         height: 1,
         width: points as u32,
@@ -179,7 +305,7 @@ pub fn encode_kitti_cloud(bytes: &[u8], stamp: Time) -> Result<Vec<u8>> {
     ros2::cdr::encode_with_capacity(&cloud, bytes.len() + 256)
 }
 
-fn read_and_encode(scan: &ScanFile, stamp: Time) -> Result<EncodedScan> {
+fn read_and_encode(scan: &ScanFile, stamp: Time, frame: &str) -> Result<EncodedScan> {
     let size = std::fs::metadata(&scan.path)
         .map_err(|e| Error::io(&scan.path, e))?
         .len();
@@ -205,21 +331,22 @@ fn read_and_encode(scan: &ScanFile, stamp: Time) -> Result<EncodedScan> {
                     ),
                 });
             }
-            encode_timed_cloud(&bytes, &times, stamp)?
+            encode_timed_cloud(&bytes, &times, stamp, frame)?
         }
-        None => encode_kitti_cloud(&bytes, stamp)?,
+        None => encode_kitti_cloud(&bytes, stamp, frame)?,
     };
     Ok(EncodedScan {
         index: 0,
         points,
         bytes: points * kitti::POINT_BYTES,
         cloud_cdr,
+        beside: Vec::new(),
     })
 }
 
 /// A KITTI scan with per-point times as a PointCloud2: x, y, z, intensity and `time` (float32
 /// seconds after the stamp, the Velodyne driver's field), 20 bytes a point.
-fn encode_timed_cloud(bytes: &[u8], times: &[u8], stamp: Time) -> Result<Vec<u8>> {
+fn encode_timed_cloud(bytes: &[u8], times: &[u8], stamp: Time, frame: &str) -> Result<Vec<u8>> {
     let mut data = Vec::with_capacity(bytes.len() / 4 * 5);
     for (point, time) in bytes
         .chunks_exact(kitti::POINT_BYTES)
@@ -238,7 +365,7 @@ fn encode_timed_cloud(bytes: &[u8], times: &[u8], stamp: Time) -> Result<Vec<u8>
     let cloud = PointCloud2 {
         header: Header {
             stamp,
-            frame_id: LIDAR_FRAME.into(),
+            frame_id: frame.into(),
         },
         height: 1,
         width: (bytes.len() / kitti::POINT_BYTES) as u32,
@@ -252,9 +379,9 @@ fn encode_timed_cloud(bytes: &[u8], times: &[u8], stamp: Time) -> Result<Vec<u8>
     ros2::cdr::encode_with_capacity(&cloud, data.len() + 256)
 }
 
-/// The log time of scan `index`: start + its time, in nanoseconds.
+/// The log time of scan `index`, in nanoseconds.
 fn scan_time_ns(data: &dyn Dataset, start_ns: u64, index: usize) -> u64 {
-    start_ns.saturating_add((data.time_of(index) * 1e9).round() as u64)
+    data.time_ns(index, start_ns)
 }
 
 fn transform_stamped(
@@ -279,6 +406,8 @@ struct Channels {
     tf: u16,
     tf_static: Option<u16>,
     pose: u16,
+    /// By the place of its topic in [`Dataset::beside`].
+    beside: Vec<u16>,
 }
 
 impl Channels {
@@ -291,6 +420,14 @@ impl Channels {
             },
             tf: log.add_channel::<TFMessage>(TF_TOPIC)?,
             pose: log.add_channel::<PoseStamped>(pose)?,
+            beside: data
+                .beside()
+                .iter()
+                .map(|(topic, kind)| match kind {
+                    Beside::NavSatFix => log.add_channel::<NavSatFix>(topic),
+                    Beside::Imu => log.add_channel::<Imu>(topic),
+                })
+                .collect::<Result<_>>()?,
             cloud: log.add_channel::<PointCloud2>(cloud)?,
         })
     }
@@ -331,7 +468,10 @@ pub fn convert(
         scope.spawn(move || {
             for index in 0..data.len() {
                 let stamp = Time::from_nanos(scan_time_ns(data, start_ns, index));
-                let encoded = data.encode(index, stamp);
+                let encoded = data.encode(index, stamp).and_then(|scan| {
+                    let beside = data.beside_messages(index)?;
+                    Ok(EncodedScan { beside, ..scan })
+                });
                 let failed = encoded.is_err();
                 if sender.send(encoded).is_err() || failed {
                     break;
@@ -390,6 +530,9 @@ fn write_scan(
             pose: (&world_from_sensor).into(),
         };
         log.write_message(channels.pose, time_ns, &pose)?;
+    }
+    for (topic, at_ns, data) in &scan.beside {
+        log.write(channels.beside[*topic], *at_ns, data)?;
     }
     log.write(channels.cloud, time_ns, &scan.cloud_cdr)
 }

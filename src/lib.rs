@@ -26,6 +26,7 @@ pub mod evaluate;
 pub mod grid;
 pub mod input;
 pub mod kitti;
+pub mod kitti_raw;
 pub mod math;
 pub mod mcap_io;
 pub mod names;

@@ -10,6 +10,18 @@ pub const SCANS_CLOUD_TOPIC: &str = "/points";
 pub const SCANS_POSE_TOPIC: &str = "/pose";
 /// The frame of the scans of a folder of PCD or PLY files.
 pub const SCAN_FRAME: &str = "lidar";
+/// The scans of a KITTI raw drive, in [`VELO_FRAME`], named as kitti2bag names them.
+pub const RAW_CLOUD_TOPIC: &str = "/kitti/velo/pointcloud";
+/// Their Velodyne's pose in the world, from the GPS/IMU.
+pub const RAW_POSE_TOPIC: &str = "/kitti/velo/pose";
+/// A KITTI raw drive's GPS fixes, `sensor_msgs/NavSatFix` in [`IMU_FRAME`].
+pub const GPS_FIX_TOPIC: &str = "/kitti/oxts/gps/fix";
+/// Its IMU, `sensor_msgs/Imu` in [`IMU_FRAME`].
+pub const IMU_TOPIC: &str = "/kitti/oxts/imu";
+/// The Velodyne of a KITTI raw drive.
+pub const VELO_FRAME: &str = "velo_link";
+/// Its OXTS GPS/IMU: x forward, y left, z up.
+pub const IMU_FRAME: &str = "imu_link";
 /// Moving transforms, `tf2_msgs/TFMessage`.
 pub const TF_TOPIC: &str = "/tf";
 /// Fixed transforms, `tf2_msgs/TFMessage`.

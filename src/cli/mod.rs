@@ -15,6 +15,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use scanmap::convert::{ConvertParams, ConvertSummary, Dataset, convert};
 use scanmap::kitti::{Sequence, SequenceOptions};
+use scanmap::kitti_raw::{self, RawDrive};
 use scanmap::mcap_io::{Compression, WriterParams};
 use scanmap::odometry::OdometryParams;
 use scanmap::process::{
@@ -106,14 +107,18 @@ impl LogFlags {
 enum DatasetFormat {
     /// A KITTI odometry sequence: `velodyne/NNNNNN.bin`, `calib.txt`, `times.txt`.
     Kitti,
+    /// A KITTI raw drive (`…_sync`): `velodyne_points/`, `oxts/`, and `calib_imu_to_velo.txt`
+    /// beside it.
+    KittiRaw,
     /// A folder of `.pcd` or `.ply` scans, in name order.
     Scans,
 }
 
 #[derive(Debug, Args)]
 struct ConvertArgs {
-    /// The dataset folder: a KITTI sequence (`…/sequences/NN`, holding `velodyne/`), or a folder
-    /// of `.pcd` / `.ply` scans.
+    /// The dataset folder: a KITTI sequence (`…/sequences/NN`, holding `velodyne/`), a KITTI
+    /// raw drive (`…_sync`, holding `velodyne_points/` and `oxts/`), or a folder of `.pcd` /
+    /// `.ply` scans.
     sequence: PathBuf,
     /// The MCAP log to write.
     #[arg(long, short)]
@@ -404,7 +409,11 @@ fn parse_start_time(text: &str) -> Result<u64> {
 
 fn convert_sequence(args: &ConvertArgs) -> Result<ConvertSummary> {
     let format = args.format.unwrap_or_else(|| {
-        if !args.sequence.join("velodyne").is_dir() && scan_folder::holds_scans(&args.sequence) {
+        if kitti_raw::is_raw_drive(&args.sequence) {
+            DatasetFormat::KittiRaw
+        } else if !args.sequence.join("velodyne").is_dir()
+            && scan_folder::holds_scans(&args.sequence)
+        {
             DatasetFormat::Scans
         } else {
             DatasetFormat::Kitti
@@ -425,6 +434,21 @@ fn convert_sequence(args: &ConvertArgs) -> Result<ConvertSummary> {
                     format!("cannot read the sequence {}", args.sequence.display())
                 })?,
             )
+        }
+        DatasetFormat::KittiRaw => {
+            if args.times.is_some()
+                || args.rate.is_some()
+                || args.poses.is_some()
+                || args.start_time.is_some()
+            {
+                bail!(
+                    "--times, --rate, --poses and --start-time are not for a KITTI raw drive: \
+                     its times and poses are its own (timestamps.txt, oxts/)"
+                );
+            }
+            Box::new(RawDrive::open(&args.sequence).with_context(|| {
+                format!("cannot read the raw drive {}", args.sequence.display())
+            })?)
         }
         DatasetFormat::Scans => {
             let options = ScanFolderOptions {

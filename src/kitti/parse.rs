@@ -9,7 +9,7 @@ use crate::math::{Isometry, isometry_from_row_major_3x4};
 /// Bytes of one KITTI point: float32 x, y, z, reflectance.
 pub const POINT_BYTES: usize = 16;
 
-fn parse_error(path: &Path, line: usize, message: impl Into<String>) -> Error {
+pub(crate) fn parse_error(path: &Path, line: usize, message: impl Into<String>) -> Error {
     Error::Parse {
         path: path.to_path_buf(),
         line,
@@ -20,7 +20,7 @@ fn parse_error(path: &Path, line: usize, message: impl Into<String>) -> Error {
 /// Lines of `text` numbered from 1, with trailing blank lines dropped (a final newline, or
 /// several, is not a frame). A blank line before the last non-blank one is kept and rejected by
 /// the caller as a malformed entry.
-fn numbered_lines(text: &str) -> impl Iterator<Item = (usize, &str)> {
+pub(crate) fn numbered_lines(text: &str) -> impl Iterator<Item = (usize, &str)> {
     let last = text
         .lines()
         .enumerate()
@@ -32,7 +32,7 @@ fn numbered_lines(text: &str) -> impl Iterator<Item = (usize, &str)> {
 }
 
 /// The numbers of `fields`, exactly `N` of them, or an error naming line `line` of `path`.
-fn parse_numbers<const N: usize>(
+pub(crate) fn parse_numbers<const N: usize>(
     fields: &str,
     path: &Path,
     line: usize,

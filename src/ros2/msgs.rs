@@ -222,6 +222,45 @@ pub struct Odometry {
     pub twist: TwistWithCovariance,
 }
 
+/// `sensor_msgs/NavSatStatus`: whether a fix is valid, and from which satellites.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct NavSatStatus {
+    /// `STATUS_NO_FIX` -1, `STATUS_FIX` 0, `STATUS_SBAS_FIX` 1, `STATUS_GBAS_FIX` 2.
+    pub status: i8,
+    /// A bit per system: `SERVICE_GPS` 1, `SERVICE_GLONASS` 2, `SERVICE_COMPASS` 4,
+    /// `SERVICE_GALILEO` 8.
+    pub service: u16,
+}
+
+/// `sensor_msgs/NavSatFix`: a GNSS position, WGS 84.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct NavSatFix {
+    pub header: Header,
+    pub status: NavSatStatus,
+    /// Degrees, north positive.
+    pub latitude: f64,
+    /// Degrees, east positive.
+    pub longitude: f64,
+    /// Metres above the WGS 84 ellipsoid.
+    pub altitude: f64,
+    /// East, north, up, m², row-major.
+    pub position_covariance: [f64; 9],
+    /// `COVARIANCE_TYPE_UNKNOWN` 0, `APPROXIMATED` 1, `DIAGONAL_KNOWN` 2, `KNOWN` 3.
+    pub position_covariance_type: u8,
+}
+
+/// `sensor_msgs/Imu`: orientation, angular velocity (rad/s) and linear acceleration (m/s²).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Imu {
+    pub header: Header,
+    pub orientation: Quaternion,
+    pub orientation_covariance: [f64; 9],
+    pub angular_velocity: Vector3,
+    pub angular_velocity_covariance: [f64; 9],
+    pub linear_acceleration: Vector3,
+    pub linear_acceleration_covariance: [f64; 9],
+}
+
 /// A ROS 2 message type scanmap can put in MCAP: its name and its full schema text.
 pub trait RosMessage {
     /// The ROS 2 type name, `pkg/msg/Type`.
@@ -245,6 +284,12 @@ impl RosMessage for Path {
 }
 impl RosMessage for Odometry {
     const TYPE_NAME: &'static str = "nav_msgs/msg/Odometry";
+}
+impl RosMessage for NavSatFix {
+    const TYPE_NAME: &'static str = "sensor_msgs/msg/NavSatFix";
+}
+impl RosMessage for Imu {
+    const TYPE_NAME: &'static str = "sensor_msgs/msg/Imu";
 }
 
 /// `float64[36]`: 36 values and no length, as CDR lays out fixed arrays (serde's arrays stop

@@ -67,6 +67,18 @@ const MSG_TEXTS: &[(&str, &str)] = &[
     ),
     ("nav_msgs/Path", include_str!("msg/nav_msgs/msg/Path.msg")),
     (
+        "sensor_msgs/Imu",
+        include_str!("msg/sensor_msgs/msg/Imu.msg"),
+    ),
+    (
+        "sensor_msgs/NavSatFix",
+        include_str!("msg/sensor_msgs/msg/NavSatFix.msg"),
+    ),
+    (
+        "sensor_msgs/NavSatStatus",
+        include_str!("msg/sensor_msgs/msg/NavSatStatus.msg"),
+    ),
+    (
         "sensor_msgs/PointCloud2",
         include_str!("msg/sensor_msgs/msg/PointCloud2.msg"),
     ),
