@@ -12,9 +12,14 @@
 //! # Ok::<(), scanmap::Error>(())
 //! ```
 //!
-//! Pipeline stages are modules: [`kitti`] reads datasets, [`ros2`] encodes and decodes
-//! messages, [`mcap_io`] writes and inspects logs, [`synth`] makes test sequences with ground
-//! truth.
+//! Pipeline stages are modules:
+//! - datasets: [`kitti`], [`kitti_raw`] and [`scan_folder`] (with [`cloud_file`]), which
+//!   [`convert`] writes as logs;
+//! - logs: [`source`] reads every form behind one seam, over [`mcap_io`] (MCAP, which it also
+//!   writes), [`bag`] (ROS 1 bags) and [`ros2_bag`] (ROS 2 bags);
+//! - messages: [`ros2`] and [`ros1`] encode and decode them, [`profile`] says which a log uses;
+//! - [`process`] maps a log, [`odometry`] poses bare scans, [`synth`] makes test sequences
+//!   with ground truth.
 
 #![warn(missing_docs)]
 

@@ -12,13 +12,14 @@ use std::path::Path;
 /// A fuzz target's name and its check.
 type Target = (&'static str, fn(&[u8]));
 
-const TARGETS: [Target; 6] = [
+const TARGETS: [Target; 7] = [
     ("bin_reader", checks::bin_reader),
     ("text_parsers", checks::text_parsers),
     ("cdr_decode", checks::cdr_decode),
     ("pointcloud_layout", checks::pointcloud_layout),
     ("mcap_ingest", checks::mcap_ingest),
     ("cloud_files", checks::cloud_files),
+    ("log_forms", checks::log_forms),
 ];
 
 fn fuzz_dir() -> std::path::PathBuf {

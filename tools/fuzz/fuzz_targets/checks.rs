@@ -126,6 +126,12 @@ pub fn mcap_ingest(data: &[u8]) {
     let dir = tempfile::tempdir().unwrap();
     let input = dir.path().join("in.mcap");
     std::fs::write(&input, data).unwrap();
+    process_writes_all_or_nothing(&input);
+}
+
+/// `process` on `input` fails and leaves no output, or writes a complete log that the `mcap`
+/// crate reads back, holding every message it says it copied and added.
+fn process_writes_all_or_nothing(input: &Path) {
     let params = scanmap::process::ProcessParams {
         mapper: scanmap::process::MapperParams {
             extent: 8.0,
@@ -133,8 +139,8 @@ pub fn mcap_ingest(data: &[u8]) {
         },
         ..Default::default()
     };
-    let output = dir.path().join("out.mcap");
-    match scanmap::process::process(&input, &output, &params, &mut |_| {}) {
+    let output = input.with_file_name("out.mcap");
+    match scanmap::process::process(input, &output, &params, &mut |_| {}) {
         Ok(summary) => {
             let bytes = std::fs::read(&output).expect("the output exists");
             let mut messages = 0u64;
@@ -182,4 +188,35 @@ pub fn cloud_files(data: &[u8]) {
         let points = layout.points(message.data);
         assert!(points.len() <= cloud.width * cloud.height);
     }
+}
+
+/// A log in another form than MCAP, its first byte choosing: 0 a ROS 1 bag, 1 a ROS 2 bag's
+/// `metadata.yaml`, else a `.db3` file. A log that opens is read whole, each message on a
+/// channel of its summary, and `process` either writes a complete log or leaves nothing.
+pub fn log_forms(data: &[u8]) {
+    let Some((&kind, file)) = data.split_first() else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let input = match kind {
+        0 => dir.path().join("in.bag"),
+        1 => {
+            let _ = scanmap::ros2_bag::metadata::Metadata::parse(&String::from_utf8_lossy(file));
+            return;
+        }
+        _ => dir.path().join("in.db3"),
+    };
+    std::fs::write(&input, file).unwrap();
+    if let Ok(source) = scanmap::source::Source::open(&input, false) {
+        let summary = source.summary();
+        source
+            .for_each(|event| {
+                if let scanmap::mcap_io::LogEvent::Message(m) = event {
+                    assert!(summary.channels.contains_key(&m.channel.id));
+                }
+                Ok(())
+            })
+            .ok();
+    }
+    process_writes_all_or_nothing(&input);
 }
