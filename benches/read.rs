@@ -21,7 +21,7 @@ fn read(path: &std::path::Path) -> (u64, u64, f64) {
     let source = Source::open(path, true).expect("a readable log");
     let (mut messages, mut bytes) = (0u64, 0u64);
     source
-        .for_each_read_ahead(1, |event| {
+        .for_each_read_ahead_of(None, 1, |event| {
             if let LogEvent::Message(m) = event {
                 messages += 1;
                 bytes += m.data.len() as u64;

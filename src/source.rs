@@ -115,15 +115,6 @@ impl Source {
         }
     }
 
-    /// Every message in log-time order, `readers` threads reading MCAP chunks ahead.
-    pub fn for_each_read_ahead(
-        &self,
-        readers: usize,
-        visit: impl FnMut(LogEvent<'_>) -> Result<()>,
-    ) -> Result<()> {
-        self.for_each_read_ahead_of(None, readers, visit)
-    }
-
     /// Every message in log-time order.
     pub fn for_each(&self, visit: impl FnMut(LogEvent<'_>) -> Result<()>) -> Result<()> {
         self.for_each_read_ahead_of(None, 0, visit)

@@ -100,7 +100,7 @@ impl Bag {
         let mut bag = Bag {
             path: path.into(),
             bytes,
-            summary: empty_summary(),
+            summary: mcap::Summary::default(),
             chunks: Vec::new(),
             warnings: Vec::new(),
             compressions: BTreeMap::new(),
@@ -570,24 +570,13 @@ fn chunk_info(record: &Record<'_>) -> std::result::Result<ChunkInfo, String> {
     })
 }
 
-fn empty_summary() -> mcap::Summary {
-    mcap::Summary {
-        stats: None,
-        channels: HashMap::new(),
-        schemas: HashMap::new(),
-        chunk_indexes: Vec::new(),
-        attachment_indexes: Vec::new(),
-        metadata_indexes: Vec::new(),
-    }
-}
-
 /// The connections as MCAP channels and schemas, with statistics from the chunks.
 fn summary_of(
     connections: &BTreeMap<u32, Connection>,
     chunks: &[ChunkInfo],
     path: &Path,
 ) -> Result<mcap::Summary> {
-    let mut summary = empty_summary();
+    let mut summary = mcap::Summary::default();
     let mut schema_ids: HashMap<(&str, &[u8]), u16> = HashMap::new();
     for c in connections.values() {
         let id = u16::try_from(c.id).map_err(|_| Error::Log {

@@ -239,7 +239,7 @@ pub fn process_observed<'a>(
     // One thread reads and decompresses the next chunk while this one writes: decompressing
     // point clouds is a large part of this thread's work otherwise. Each reader holds a chunk
     // more in memory, and the pool keeps both cores busy meanwhile.
-    reader.for_each_read_ahead(1, |event| {
+    reader.for_each_read_ahead_of(None, 1, |event| {
         let done = run.visit(event, events)?;
         events(Event::Progress { done, total });
         Ok(())

@@ -327,17 +327,6 @@ struct Head {
     data: Vec<u8>,
 }
 
-fn empty_summary() -> mcap::Summary {
-    mcap::Summary {
-        stats: Some(Default::default()),
-        channels: HashMap::new(),
-        schemas: HashMap::new(),
-        chunk_indexes: Vec::new(),
-        attachment_indexes: Vec::new(),
-        metadata_indexes: Vec::new(),
-    }
-}
-
 /// Adds a channel for `key` with schema text `schema` (encoding `schema_encoding`); returns
 /// its id.
 fn add_channel(
@@ -404,7 +393,10 @@ fn sqlite_channels(
             });
         }
     }
-    let mut summary = empty_summary();
+    let mut summary = mcap::Summary {
+        stats: Some(Default::default()),
+        ..Default::default()
+    };
     let mut ids = BTreeMap::new();
     for key in keys {
         let stored = files
@@ -454,7 +446,10 @@ fn sqlite_channels(
 }
 
 fn mcap_channels(readers: Vec<LogReader>) -> (Storage, mcap::Summary) {
-    let mut summary = empty_summary();
+    let mut summary = mcap::Summary {
+        stats: Some(Default::default()),
+        ..Default::default()
+    };
     let mut ids: BTreeMap<(ChannelKey, Vec<u8>), u16> = BTreeMap::new();
     let mut storage = Vec::with_capacity(readers.len());
     for reader in readers {

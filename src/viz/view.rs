@@ -167,7 +167,7 @@ pub fn view(
     let (mut unposed, mut grids) = (0, 0);
     let mut latest = (0usize, 0u64);
     let mut world_from_odom = None;
-    reader.for_each_read_ahead(READERS, |event| {
+    reader.for_each_read_ahead_of(None, READERS, |event| {
         let LogEvent::Message(message) = event else {
             return Ok(());
         };
