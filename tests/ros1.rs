@@ -111,13 +111,26 @@ fn view_shows_the_scans_of_a_ros1_log() {
 }
 
 #[test]
-fn process_keeps_a_ros1_log_ros1_and_mcap_ros1_decodes_every_message_it_writes() {
+fn process_keeps_a_ros1_log_ros1_and_mcap_ros1_decodes_every_message_it_writes_and_reruns_it() {
     let (Some(python), Some(log)) = (python(), ouster()) else {
         return;
     };
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out.mcap");
-    run_ok(&["process", s(&log), "-o", s(&out), "-q"]);
+    let rrd = dir.path().join("out.rrd");
+    let save = format!("save:{}", s(&rrd));
+    run_ok(&["process", s(&log), "-o", s(&out), "-q", "--rerun", &save]);
+    // What process --rerun logged while mapping is a sound recording.
+    let verify = std::process::Command::new(rerun_cli(&python))
+        .args(["rrd", "verify", s(&rrd)])
+        .env("RERUN_ANALYTICS", "0")
+        .output()
+        .unwrap();
+    assert!(
+        verify.status.success(),
+        "{}",
+        String::from_utf8_lossy(&verify.stderr)
+    );
     let info: serde_json::Value =
         serde_json::from_str(&run_ok(&["info", s(&out), "--json"])).unwrap();
     assert_eq!(info["profile"], "ros1");
