@@ -108,6 +108,42 @@ fn view_shows_every_scan_of_a_bag_and_of_a_ros2_bag() {
 }
 
 #[test]
+fn a_batch_of_log_forms_writes_each_as_mcap_named_after_it() {
+    let Some(python) = python() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    forms(&python, dir.path());
+    let out = dir.path().join("out");
+    let f = |form: &str| dir.path().join("forms").join(form);
+    run_ok(&[
+        "process",
+        s(&f("ros1_lz4.bag")),
+        s(&f("ros2_db3")),
+        s(&f("ros2_split_db3/metadata.yaml")),
+        s(&f("ros2_db3/ros2_db3_0.db3")),
+        "--out-dir",
+        s(&out),
+        "--poses",
+        "tf",
+        "-q",
+    ]);
+    let mut names: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    names.sort();
+    assert_eq!(
+        names,
+        [
+            "ros1_lz4.mcap",
+            "ros2_db3.mcap",
+            "ros2_db3_0.mcap",
+            "ros2_split_db3.mcap"
+        ]
+    );
+    assert_eq!(info(&out.join("ros1_lz4.mcap"))["profile"], "ros1");
+}
+
+#[test]
 fn a_bag_cut_short_is_processed_up_to_the_cut_with_a_warning() {
     let Some(python) = python() else { return };
     let dir = tempfile::tempdir().unwrap();

@@ -24,7 +24,27 @@ struct Outcome {
     error: Option<String>,
 }
 
-/// The jobs of a batch: each input's output in `out_dir` under its file name (and its
+/// The name of `input`'s output: its own for an MCAP file, else `<name>.mcap` (a `.bag` or a
+/// `.db3` without its extension, a ROS 2 bag by its folder's name).
+fn output_name(input: &std::path::Path) -> Option<std::ffi::OsString> {
+    let name = input.file_name()?;
+    if input.is_dir() {
+        let mut out = name.to_owned();
+        out.push(".mcap");
+        return Some(out);
+    }
+    if name == "metadata.yaml" {
+        let folder = input.canonicalize().ok()?;
+        return output_name(folder.parent()?);
+    }
+    Some(
+        std::path::Path::new(name)
+            .with_extension("mcap")
+            .into_os_string(),
+    )
+}
+
+/// The jobs of a batch: each input's output in `out_dir` under [`output_name`] (and its
 /// pictures in `PNG_DIR/<stem>/`). Refused before anything runs: two inputs with one name, or
 /// an output that would replace its input.
 fn jobs(args: &ProcessArgs, out_dir: &std::path::Path) -> Result<Vec<Job>> {
@@ -33,9 +53,10 @@ fn jobs(args: &ProcessArgs, out_dir: &std::path::Path) -> Result<Vec<Job>> {
     let mut names = BTreeMap::new();
     let mut jobs = Vec::new();
     for input in &args.input {
-        let Some(name) = input.file_name() else {
+        let Some(name) = output_name(input) else {
             bail!("{}: not a file name", input.display());
         };
+        let name = name.as_os_str();
         if let Some(other) = names.insert(name.to_owned(), input.clone()) {
             bail!(
                 "{} and {} would both be written to {}",
@@ -52,7 +73,7 @@ fn jobs(args: &ProcessArgs, out_dir: &std::path::Path) -> Result<Vec<Job>> {
                 input.display()
             );
         }
-        let stem = input.file_stem().unwrap_or(name);
+        let stem = std::path::Path::new(name).file_stem().unwrap_or(name);
         jobs.push(Job {
             input: input.clone(),
             output,
