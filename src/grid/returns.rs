@@ -106,9 +106,10 @@ impl Coarse {
     /// The index of the cell under `(x, y)`, if on the grid.
     #[inline(always)]
     fn index(&self, x: f64, y: f64) -> Option<usize> {
+        // A point far off (its cell number saturates) is off the grid, not a wrapped index.
         let (i, j) = (
-            (x * self.inv).floor() as i64 - self.origin.0,
-            (y * self.inv).floor() as i64 - self.origin.1,
+            ((x * self.inv).floor() as i64).saturating_sub(self.origin.0),
+            ((y * self.inv).floor() as i64).saturating_sub(self.origin.1),
         );
         (i >= 0 && j >= 0 && (i as usize) < self.width && (j as usize) < self.height)
             .then(|| j as usize * self.width + i as usize)
@@ -399,6 +400,24 @@ mod tests {
             kinds(End::Nothing)
         );
         assert!(one_by_one.len() < points.len(), "some outside the window");
+    }
+
+    /// A point so far off that its cell number saturates is off the grid (it once overflowed
+    /// the subtraction of the grid's origin).
+    #[test]
+    fn a_point_beyond_every_cell_number_is_off_the_grid() {
+        let grid = Coarse {
+            inv: 5.0,
+            origin: (-41, -31),
+            width: 83,
+            height: 63,
+        };
+        for (x, y) in [(1e30, 0.0), (0.0, 1e30), (-1e30, 0.0), (f64::MAX, f64::MIN)] {
+            assert_eq!(grid.index(x, y), None, "{x} {y}");
+        }
+        let mut lowest = vec![f32::INFINITY; 83 * 63];
+        grid.lower(&[[3.0e38, 1.0, 0.0, 0.0], [1.0, 1.0, -1.0, 0.0]], &mut lowest);
+        assert_eq!(lowest.iter().filter(|h| h.is_finite()).count(), 1);
     }
 
     /// The lowest return per ground cell, four at a time and one by one, with points off the
