@@ -479,6 +479,7 @@ pub fn convert(
             }
         });
         for (done, encoded) in receiver.iter().enumerate() {
+            crate::interrupt::check()?;
             let scan = encoded?;
             write_scan(&mut log, &channels, data, start_ns, &scan)?;
             points += scan.points as u64;

@@ -11,6 +11,9 @@ pub type Result<T, E = Error> = std::result::Result<T, E>;
 #[derive(Debug, thiserror::Error)]
 #[allow(missing_docs)]
 pub enum Error {
+    /// The run was asked to stop ([`crate::interrupt`]).
+    #[error("interrupted")]
+    Interrupted,
     /// A file or folder could not be read or written.
     #[error("{}: {source}", path.display())]
     Io {

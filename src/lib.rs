@@ -24,12 +24,14 @@
 #![warn(missing_docs)]
 
 pub mod bag;
+pub mod cli;
 pub mod cloud_file;
 pub mod convert;
 pub mod error;
 pub mod evaluate;
 pub mod grid;
 pub mod input;
+pub mod interrupt;
 pub mod kitti;
 pub mod kitti_raw;
 pub mod math;

@@ -1,7 +1,7 @@
 //! The `scanmap` command: parses arguments, calls the library, prints, and maps errors to exit
 //! codes.
 
-mod cli;
+use scanmap::cli;
 
 use std::process::ExitCode;
 

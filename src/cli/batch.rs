@@ -19,7 +19,7 @@ struct Outcome {
     output: PathBuf,
     ok: bool,
     #[serde(skip_serializing_if = "Option::is_none")]
-    summary: Option<scanmap::process::ProcessSummary>,
+    summary: Option<crate::process::ProcessSummary>,
     #[serde(skip_serializing_if = "Option::is_none")]
     error: Option<String>,
 }

@@ -4,9 +4,9 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use crate::process::Method;
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use scanmap::process::Method;
 
 use super::*;
 

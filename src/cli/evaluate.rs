@@ -5,11 +5,11 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use crate::evaluate;
+use crate::math::Isometry;
+use crate::trajectory;
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use scanmap::evaluate;
-use scanmap::math::Isometry;
-use scanmap::trajectory;
 
 #[derive(Debug, Args)]
 pub(super) struct EvaluateArgs {

@@ -13,17 +13,17 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 
-use scanmap::convert::{ConvertParams, ConvertSummary, Dataset, convert};
-use scanmap::kitti::{Sequence, SequenceOptions};
-use scanmap::kitti_raw::{self, RawDrive};
-use scanmap::mcap_io::{Compression, WriterParams};
-use scanmap::odometry::OdometryParams;
-use scanmap::process::{
+use crate::convert::{ConvertParams, ConvertSummary, Dataset, convert};
+use crate::kitti::{Sequence, SequenceOptions};
+use crate::kitti_raw::{self, RawDrive};
+use crate::mcap_io::{Compression, WriterParams};
+use crate::odometry::OdometryParams;
+use crate::process::{
     Event, MapperParams, Method, PoseMode, ProcessParams, ProcessSummary, process_observed,
 };
-use scanmap::scan_folder::{self, ScanFolder, ScanFolderOptions};
-use scanmap::synth::{LidarParams, SynthParams, write_sequence};
-use scanmap::trajectory::TrajectoryFormat;
+use crate::scan_folder::{self, ScanFolder, ScanFolderOptions};
+use crate::synth::{LidarParams, SynthParams, write_sequence};
+use crate::trajectory::TrajectoryFormat;
 
 /// LiDAR logs into MCAP, and maps out of them.
 #[derive(Debug, Parser)]
@@ -544,7 +544,7 @@ fn process_log(args: &ProcessArgs, job: &Job, bar: bool, label: &str) -> Result<
     #[cfg(feature = "rerun")]
     let observer = logger
         .as_mut()
-        .map(|l| l as &mut dyn scanmap::process::Observer);
+        .map(|l| l as &mut dyn crate::process::Observer);
     #[cfg(not(feature = "rerun"))]
     let observer = match args.rerun {
         Some(_) => return Err(view::no_rerun()),
@@ -629,8 +629,29 @@ fn run_process(args: ProcessArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// Runs `convert`, `process` (of one log), `info` or `synth` as the command line `argv` (without the
+/// program name) says, and returns the summary `--json` would print, instead of printing it.
+/// Warnings go to stderr as on the command line. For callers in this process: the Python
+/// package runs the very commands, parameters and defaults of the command line.
+pub fn summary(argv: &[String]) -> Result<serde_json::Value> {
+    let words = std::iter::once("scanmap".to_string()).chain(argv.iter().cloned());
+    let cli = Cli::try_parse_from(words)?;
+    Ok(match cli.command {
+        Command::Convert(args) => serde_json::to_value(convert_sequence(&args)?)?,
+        Command::Process(args) if args.out_dir.is_none() => {
+            bound_allocator();
+            serde_json::to_value(process_log(&args, &args.job()?, false, "")?)?
+        }
+        Command::Info(args) => serde_json::to_value(crate::source::info(&args.file)?)?,
+        Command::Synth(args) => {
+            serde_json::to_value(synthesize(&args.out_dir, &args.shape, true)?)?
+        }
+        _ => bail!("only convert, process of one log, info and synth return a summary"),
+    })
+}
+
 fn run_info(args: InfoArgs) -> Result<ExitCode> {
-    let info = scanmap::source::info(&args.file)?;
+    let info = crate::source::info(&args.file)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&info)?);
     } else {
@@ -639,7 +660,10 @@ fn run_info(args: InfoArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-fn synthesize(dir: &Path, shape: &SynthShape, quiet: bool) -> Result<scanmap::synth::SynthSummary> {
+fn synthesize(dir: &Path, shape: &SynthShape, quiet: bool) -> Result<crate::synth::SynthSummary> {
+    if shape.scans == 0 {
+        bail!("--scans must be at least 1");
+    }
     let params = shape.params();
     let bar = progress_bar(params.scans, quiet, "synth");
     let summary = write_sequence(dir, &params, &mut |done| bar.set_position(done as u64))
@@ -649,9 +673,6 @@ fn synthesize(dir: &Path, shape: &SynthShape, quiet: bool) -> Result<scanmap::sy
 }
 
 fn run_synth(args: SynthArgs) -> Result<ExitCode> {
-    if args.shape.scans == 0 {
-        bail!("--scans must be at least 1");
-    }
     let summary = synthesize(&args.out_dir, &args.shape, args.out.quiet || args.out.json)?;
     if args.out.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);

@@ -45,8 +45,8 @@ pub(super) use with_rerun::*;
 
 #[cfg(feature = "rerun")]
 mod with_rerun {
+    use crate::viz::{LoggerParams, SceneLogger, Sink, ViewParams, view};
     use anyhow::Context;
-    use scanmap::viz::{LoggerParams, SceneLogger, Sink, ViewParams, view};
 
     use super::*;
 

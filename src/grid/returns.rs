@@ -416,7 +416,10 @@ mod tests {
             assert_eq!(grid.index(x, y), None, "{x} {y}");
         }
         let mut lowest = vec![f32::INFINITY; 83 * 63];
-        grid.lower(&[[3.0e38, 1.0, 0.0, 0.0], [1.0, 1.0, -1.0, 0.0]], &mut lowest);
+        grid.lower(
+            &[[3.0e38, 1.0, 0.0, 0.0], [1.0, 1.0, -1.0, 0.0]],
+            &mut lowest,
+        );
         assert_eq!(lowest.iter().filter(|h| h.is_finite()).count(), 1);
     }
 

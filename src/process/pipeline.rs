@@ -151,6 +151,7 @@ impl<'p> Run<'p> {
     /// Takes one event of the input in: copies it, and maps what clouds it lets through.
     /// Returns the clouds handled so far.
     pub fn visit(&mut self, event: LogEvent<'_>, events: &mut dyn FnMut(Event)) -> Result<usize> {
+        crate::interrupt::check()?;
         let message = match event {
             LogEvent::Chunk(chunk) => {
                 self.passthrough.chunk(&mut self.out.log, chunk)?;
