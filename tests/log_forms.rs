@@ -98,12 +98,7 @@ fn view_shows_every_scan_of_a_bag_and_of_a_ros2_bag() {
         let summary: serde_json::Value = serde_json::from_str(&out).unwrap();
         assert_eq!(summary["scans"], 6, "{form}: {summary}");
         assert_eq!(summary["warnings"], serde_json::json!([]), "{form}");
-        let verify = std::process::Command::new(rerun_cli(&python))
-            .args(["rrd", "verify", s(&rrd)])
-            .env("RERUN_ANALYTICS", "0")
-            .output()
-            .unwrap();
-        assert!(verify.status.success(), "{form}");
+        assert_rrd_verifies(&python, &rrd);
     }
 }
 

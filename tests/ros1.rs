@@ -98,16 +98,7 @@ fn view_shows_the_scans_of_a_ros1_log() {
     let returns = theirs["returns"].as_u64().unwrap();
     assert!((80_000..2 * 64 * 2048).contains(&returns), "{returns}");
     assert_eq!(summary["warnings"], serde_json::json!([]));
-    let verify = std::process::Command::new(rerun_cli(&python))
-        .args(["rrd", "verify", s(&rrd)])
-        .env("RERUN_ANALYTICS", "0")
-        .output()
-        .unwrap();
-    assert!(
-        verify.status.success(),
-        "{}",
-        String::from_utf8_lossy(&verify.stderr)
-    );
+    assert_rrd_verifies(&python, &rrd);
 }
 
 #[test]
@@ -121,16 +112,7 @@ fn process_keeps_a_ros1_log_ros1_and_mcap_ros1_decodes_every_message_it_writes_a
     let save = format!("save:{}", s(&rrd));
     run_ok(&["process", s(&log), "-o", s(&out), "-q", "--rerun", &save]);
     // What process --rerun logged while mapping is a sound recording.
-    let verify = std::process::Command::new(rerun_cli(&python))
-        .args(["rrd", "verify", s(&rrd)])
-        .env("RERUN_ANALYTICS", "0")
-        .output()
-        .unwrap();
-    assert!(
-        verify.status.success(),
-        "{}",
-        String::from_utf8_lossy(&verify.stderr)
-    );
+    assert_rrd_verifies(&python, &rrd);
     let info: serde_json::Value =
         serde_json::from_str(&run_ok(&["info", s(&out), "--json"])).unwrap();
     assert_eq!(info["profile"], "ros1");

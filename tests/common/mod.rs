@@ -154,6 +154,21 @@ pub fn rerun_cli(python: &Path) -> PathBuf {
     python.with_file_name("rerun")
 }
 
+/// Asserts that `rerun rrd verify` finds the recording at `rrd` sound.
+pub fn assert_rrd_verifies(python: &Path, rrd: &Path) {
+    let verify = std::process::Command::new(rerun_cli(python))
+        .args(["rrd", "verify", s(rrd)])
+        .env("RERUN_ANALYTICS", "0")
+        .output()
+        .unwrap();
+    assert!(
+        verify.status.success(),
+        "{}: {}",
+        rrd.display(),
+        String::from_utf8_lossy(&verify.stderr)
+    );
+}
+
 /// Runs a script of `tests/python/` with `python`; it must succeed. Returns stdout.
 pub fn run_python(python: &Path, script: &str, args: &[&str]) -> String {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))
