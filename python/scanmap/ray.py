@@ -27,10 +27,56 @@ def _output_name(path: str) -> str:
     return p.with_suffix(".mcap").name
 
 
+_CORES = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+
+
+def _take_a_core():
+    """Pins this worker process (every thread of it, and so the threads it starts) to a core
+    no other task on this node holds, by a lock file per core; returns the held lock, or None
+    where there is none free or no affinity to set. Ray's `num_cpus=1` schedules a task on a
+    CPU but does not keep its threads there: scanmap's reader, voxel and pool threads would
+    spread over every core, and tasks would slow each other down."""
+    if not _CORES:
+        return None
+    import fcntl
+    import tempfile
+
+    locks = os.path.join(tempfile.gettempdir(), f"scanmap-cores-{os.getuid()}")
+    os.makedirs(locks, exist_ok=True)
+    for core in _CORES:
+        lock = open(os.path.join(locks, f"{core}.lock"), "w")
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            lock.close()
+            continue
+        _pin({core})
+        return lock
+    return None
+
+
+def _pin(cores):
+    for thread in os.listdir("/proc/self/task"):
+        try:
+            os.sched_setaffinity(int(thread), cores)
+        except OSError:
+            pass  # a thread that ended meanwhile
+
+
 def _process_one(path: str, out_dir: str, options: dict[str, Any]) -> dict[str, Any]:
     # One thread for scanmap's pool inside a one-CPU task (read before the pool's first use
-    # in this worker process).
+    # in this worker process), and the whole process on one core.
     os.environ.setdefault("RAYON_NUM_THREADS", "1")
+    core = _take_a_core()
+    try:
+        return _run_one(path, out_dir, options)
+    finally:
+        if core is not None:
+            _pin(set(_CORES))
+            core.close()
+
+
+def _run_one(path: str, out_dir: str, options: dict[str, Any]) -> dict[str, Any]:
     import scanmap
 
     output = os.path.join(out_dir, _output_name(path))
