@@ -152,8 +152,7 @@ impl Dataset for RawDrive {
     }
 
     fn time_of(&self, index: usize) -> f64 {
-        (self.scan_times_ns[index] - self.scan_times_ns[0].min(self.scan_times_ns[index])) as f64
-            * 1e-9
+        self.scan_times_ns[index].saturating_sub(self.scan_times_ns[0]) as f64 * 1e-9
     }
 
     /// The drive's own times, to the nanosecond, whatever the start.

@@ -278,6 +278,56 @@ impl Layout {
     }
 }
 
+/// Every point of `cloud`, returns or not, with every numeric field as float32: the field
+/// names (a field of count c gives `name_0` … `name_{c-1}`) and the values, a row of
+/// `names.len()` per point, in row-major order. The layout is checked as [`Layout::of`]
+/// checks it, and every field must fit in a point.
+pub fn columns(cloud: &PointCloud2) -> Result<(Vec<String>, Vec<f32>), CloudFault> {
+    let layout = Layout::of(cloud)?;
+    let mut columns = Vec::new();
+    for f in &cloud.fields {
+        let size = datatype::size(f.datatype).ok_or_else(|| {
+            CloudFault(format!(
+                "field {:?} has unknown datatype {}",
+                f.name, f.datatype
+            ))
+        })?;
+        for k in 0..f.count.max(1) as usize {
+            let offset = f.offset as usize + k * size;
+            if offset + size > layout.point_step {
+                return Err(CloudFault(format!(
+                    "field {:?} (value {k} at offset {offset}) does not fit in point_step {}",
+                    f.name, layout.point_step
+                )));
+            }
+            let name = if f.count > 1 {
+                format!("{}_{k}", f.name)
+            } else {
+                f.name.clone()
+            };
+            let field = Field {
+                offset,
+                datatype: f.datatype,
+            };
+            columns.push((name, field));
+        }
+    }
+    let step = layout.point_step;
+    let mut values = Vec::with_capacity(layout.width * layout.height * columns.len());
+    for row in 0..layout.height {
+        let row_data = &cloud.data[row * layout.row_step..];
+        for col in 0..layout.width {
+            let p = &row_data[col * step..(col + 1) * step];
+            values.extend(
+                columns
+                    .iter()
+                    .map(|(_, f)| f.read(p, layout.big_endian) as f32),
+            );
+        }
+    }
+    Ok((columns.into_iter().map(|(name, _)| name).collect(), values))
+}
+
 /// Whether a point is a return: finite, and not at the sensor's origin, where drivers of
 /// organized clouds (Ouster's, among others) put the beams that saw nothing.
 fn is_return(x: f64, y: f64, z: f64) -> bool {

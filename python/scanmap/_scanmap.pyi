@@ -9,5 +9,8 @@ class ScanmapError(Exception):
 def run(argv: list[str]) -> str:
     """Runs `scanmap ARGV…` (convert, process of one log, or info); its summary as JSON."""
 
+def output_name(path: str) -> str:
+    """The file name `process --out-dir` gives the output of the log at `path`."""
+
 def messages(path: str, kind: str, topic: str | None = None) -> Iterator[Any]:
     """The messages of `topic` in a log, decoded as `kind` ("grid", "cloud" or "path")."""

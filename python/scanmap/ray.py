@@ -13,18 +13,7 @@ from __future__ import annotations
 
 import os
 import time
-from pathlib import Path
 from typing import Any
-
-
-def _output_name(path: str) -> str:
-    """The output's file name, as ``process --out-dir`` names it."""
-    p = Path(path)
-    if p.is_dir():
-        return p.name + ".mcap"
-    if p.name == "metadata.yaml":
-        return p.resolve().parent.name + ".mcap"
-    return p.with_suffix(".mcap").name
 
 
 _CORES = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
@@ -79,7 +68,7 @@ def _process_one(path: str, out_dir: str, options: dict[str, Any]) -> dict[str, 
 def _run_one(path: str, out_dir: str, options: dict[str, Any]) -> dict[str, Any]:
     import scanmap
 
-    output = os.path.join(out_dir, _output_name(path))
+    output = os.path.join(out_dir, scanmap._scanmap.output_name(path))
     started = time.perf_counter()
     row: dict[str, Any] = {"input": path, "output": output, "status": "ok", "error": None,
                            "scans": 0, "seconds": 0.0}
@@ -100,15 +89,17 @@ def process_logs(paths: list[str | os.PathLike], out_dir: str | os.PathLike,
     already."""
     import ray
 
+    from ._scanmap import output_name
+
     if not ray.is_initialized():
         ray.init(address="auto")
     out = os.fspath(out_dir)
     names: dict[str, str] = {}
     for p in map(os.fspath, paths):
-        other = names.setdefault(_output_name(p), p)
+        other = names.setdefault(output_name(p), p)
         if other != p:
             raise ValueError(f"{other} and {p} would both be written to "
-                             f"{os.path.join(out, _output_name(p))}")
+                             f"{os.path.join(out, output_name(p))}")
     os.makedirs(out, exist_ok=True)
     task = ray.remote(num_cpus=1, max_retries=0)(_process_one)
     pending = [task.remote(os.fspath(p), out, options) for p in paths]

@@ -15,8 +15,8 @@ use pyo3::types::PyBytes;
 
 use scanmap::input;
 use scanmap::mcap_io::LogEvent;
-use scanmap::pointcloud::Layout;
-use scanmap::ros2::{OccupancyGrid, Path as PathMsg, PointCloud2, RosMessage, datatype};
+use scanmap::pointcloud;
+use scanmap::ros2::{OccupancyGrid, Path as PathMsg, PointCloud2, RosMessage};
 use scanmap::source::Source;
 
 create_exception!(
@@ -65,6 +65,14 @@ fn run(py: Python<'_>, argv: Vec<String>) -> PyResult<String> {
     Ok(summary.to_string())
 }
 
+/// The file name `process --out-dir` gives the output of the log at `path`.
+#[pyfunction]
+fn output_name(path: std::path::PathBuf) -> PyResult<String> {
+    scanmap::cli::output_name(&path)
+        .map(|name| name.to_string_lossy().into_owned())
+        .ok_or_else(|| ScanmapError::new_err(format!("{}: not a file name", path.display())))
+}
+
 /// What a reader thread sends: a grid, a cloud, a path, or why it stopped.
 enum Item {
     Grid {
@@ -91,99 +99,49 @@ fn seconds(stamp: scanmap::ros2::Time) -> f64 {
     stamp.sec as f64 + stamp.nanosec as f64 * 1e-9
 }
 
-/// Each point's numeric fields as float32, `count` values for a field of count > 1 (named
-/// `name_0`, `name_1`, …).
-fn cloud_values(cloud: &PointCloud2<'_>) -> Result<(Vec<String>, Vec<f32>), String> {
-    Layout::of(cloud).map_err(|e| e.to_string())?;
-    let mut columns = Vec::new();
-    for f in &cloud.fields {
-        let size = datatype::size(f.datatype)
-            .ok_or_else(|| format!("field {} has unknown datatype {}", f.name, f.datatype))?;
-        for k in 0..f.count.max(1) as usize {
-            let name = if f.count > 1 {
-                format!("{}_{k}", f.name)
-            } else {
-                f.name.clone()
-            };
-            columns.push((name, f.offset as usize + k * size, f.datatype, size));
-        }
-    }
-    let points = cloud.width as usize * cloud.height as usize;
-    let step = cloud.point_step as usize;
-    let mut values = Vec::with_capacity(points * columns.len());
-    for p in 0..points {
-        let row = cloud.row_step as usize * (p / cloud.width.max(1) as usize)
-            + step * (p % cloud.width.max(1) as usize);
-        for (_, offset, kind, size) in &columns {
-            let at = row + offset;
-            let Some(raw) = cloud.data.get(at..at + size) else {
-                return Err(format!("point {p} runs past the cloud's data"));
-            };
-            let mut bytes = [0u8; 8];
-            bytes[..*size].copy_from_slice(raw);
-            if cloud.is_bigendian {
-                bytes[..*size].reverse();
-            }
-            let v = match *kind {
-                datatype::INT8 => bytes[0] as i8 as f32,
-                datatype::UINT8 => bytes[0] as f32,
-                datatype::INT16 => i16::from_le_bytes([bytes[0], bytes[1]]) as f32,
-                datatype::UINT16 => u16::from_le_bytes([bytes[0], bytes[1]]) as f32,
-                datatype::INT32 => i32::from_le_bytes(bytes[..4].try_into().unwrap()) as f32,
-                datatype::UINT32 => u32::from_le_bytes(bytes[..4].try_into().unwrap()) as f32,
-                datatype::FLOAT32 => f32::from_le_bytes(bytes[..4].try_into().unwrap()),
-                _ => f64::from_le_bytes(bytes) as f32,
-            };
-            values.push(v);
-        }
-    }
-    Ok((columns.into_iter().map(|c| c.0).collect(), values))
-}
-
 /// The item a message of `kind` makes, or why it does not decode.
 fn item(kind: &str, message: &scanmap::mcap_io::InputMessage<'_>) -> Item {
-    let decoded =
-        match kind {
-            "grid" => input::decode::<OccupancyGrid>(message, OccupancyGrid::TYPE_NAME).map(|g| {
-                let p = g.info.origin.position;
-                let q = g.info.origin.orientation;
-                Item::Grid {
-                    stamp: seconds(g.header.stamp),
-                    frame: g.header.frame_id,
-                    width: g.info.width,
-                    height: g.info.height,
-                    resolution: g.info.resolution,
-                    origin: [p.x, p.y, p.z, q.x, q.y, q.z, q.w],
-                    cells: g.data.iter().map(|&c| c as u8).collect(),
-                }
-            }),
-            "cloud" => input::decode::<PointCloud2>(message, PointCloud2::TYPE_NAME).map(|c| {
-                match cloud_values(&c) {
-                    Ok((names, values)) => Item::Cloud {
-                        stamp: seconds(c.header.stamp),
-                        frame: c.header.frame_id.clone(),
-                        points: c.width as usize * c.height as usize,
-                        names,
-                        values,
-                    },
-                    Err(why) => Item::Failed(format!(
-                        "{} at log time {}: {why}",
-                        message.channel.topic, message.log_time
-                    )),
-                }
-            }),
-            _ => input::decode::<PathMsg>(message, PathMsg::TYPE_NAME).map(|path| {
-                Item::Path(
-                    path.poses
-                        .iter()
-                        .map(|p| {
-                            let (t, q) = (p.pose.position, p.pose.orientation);
-                            [seconds(p.header.stamp), t.x, t.y, t.z, q.x, q.y, q.z, q.w]
-                        })
-                        .collect(),
-                )
-            }),
-        };
+    let decoded = match kind {
+        "grid" => input::decode::<OccupancyGrid>(message, OccupancyGrid::TYPE_NAME).map(|g| {
+            let p = g.info.origin.position;
+            let q = g.info.origin.orientation;
+            Item::Grid {
+                stamp: seconds(g.header.stamp),
+                frame: g.header.frame_id,
+                width: g.info.width,
+                height: g.info.height,
+                resolution: g.info.resolution,
+                origin: [p.x, p.y, p.z, q.x, q.y, q.z, q.w],
+                cells: g.data.iter().map(|&c| c as u8).collect(),
+            }
+        }),
+        "cloud" => input::decode::<PointCloud2>(message, PointCloud2::TYPE_NAME).map(|c| {
+            match pointcloud::columns(&c) {
+                Ok((names, values)) => Item::Cloud {
+                    stamp: seconds(c.header.stamp),
+                    frame: c.header.frame_id.clone(),
+                    points: c.width as usize * c.height as usize,
+                    names,
+                    values,
+                },
+                Err(why) => Item::Failed(format!(
+                    "{} at log time {}: {why}",
+                    message.channel.topic, message.log_time
+                )),
+            }
+        }),
+        _ => input::decode::<PathMsg>(message, PathMsg::TYPE_NAME).map(|path| {
+            Item::Path(
+                path.poses
+                    .iter()
+                    .map(|p| {
+                        let (t, q) = (p.pose.position, p.pose.orientation);
+                        [seconds(p.header.stamp), t.x, t.y, t.z, q.x, q.y, q.z, q.w]
+                    })
+                    .collect(),
+            )
+        }),
+    };
     decoded.unwrap_or_else(|e| {
         Item::Failed(format!(
             "{} at log time {}: {e}",
@@ -339,6 +297,7 @@ impl Messages {
 fn _scanmap(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(run, m)?)?;
     m.add_function(wrap_pyfunction!(messages, m)?)?;
+    m.add_function(wrap_pyfunction!(output_name, m)?)?;
     m.add("ScanmapError", m.py().get_type::<ScanmapError>())?;
     Ok(())
 }

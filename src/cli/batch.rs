@@ -26,7 +26,7 @@ struct Outcome {
 
 /// The name of `input`'s output: its own for an MCAP file, else `<name>.mcap` (a `.bag` or a
 /// `.db3` without its extension, a ROS 2 bag by its folder's name).
-fn output_name(input: &std::path::Path) -> Option<std::ffi::OsString> {
+pub fn output_name(input: &std::path::Path) -> Option<std::ffi::OsString> {
     let name = input.file_name()?;
     if input.is_dir() {
         let mut out = name.to_owned();

@@ -1,6 +1,8 @@
 //! Command-line arguments and what each subcommand prints.
 
 mod batch;
+
+pub use batch::output_name;
 mod demo;
 mod evaluate;
 mod view;

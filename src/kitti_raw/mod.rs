@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
 use crate::kitti::parse::{numbered_lines, parse_error, parse_numbers};
-use crate::math::{Isometry, Matrix3, Translation3, UnitQuaternion, Vector3};
+use crate::math::{Isometry, isometry_from_row_major_3x4};
 use oxts::Oxts;
 
 /// A KITTI raw drive, opened and checked: a time, an OXTS record and a pose for every scan.
@@ -170,21 +170,19 @@ fn parse_rigid(text: &str, path: &Path) -> Result<Isometry> {
     let (Some((line, r)), Some(t)) = (r, t) else {
         return Err(parse_error(path, last, "needs an R: line and a T: line"));
     };
-    let m = Matrix3::from_row_slice(&r);
-    if (m.transpose() * m - Matrix3::identity()).amax() > crate::math::ROTATION_TOLERANCE
-        || m.determinant() < 0.0
-    {
-        return Err(parse_error(path, line, "R: is not a rotation"));
-    }
-    Ok(Isometry::from_parts(
-        Translation3::from(Vector3::new(t[0], t[1], t[2])),
-        UnitQuaternion::from_matrix(&m),
-    ))
+    #[rustfmt::skip]
+    let rows = [
+        r[0], r[1], r[2], t[0],
+        r[3], r[4], r[5], t[1],
+        r[6], r[7], r[8], t[2],
+    ];
+    isometry_from_row_major_3x4(&rows).map_err(|why| parse_error(path, line, format!("R: {why}")))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::math::Vector3;
 
     #[test]
     fn timestamps_keep_their_nanoseconds() {
