@@ -1,7 +1,8 @@
 //! `process`, `view` and `info` on every log form: ROS 1 bags (uncompressed, bz2, lz4), ROS 1
 //! MCAP, ROS 2 bags of one `.db3`, split `.db3` and split `.mcap` files, all written by the
 //! Python `rosbags` and `mcap` packages from one ROS 2 MCAP log. Each gives the grids of that
-//! log, and every message of each output decodes with mcap-ros1-support or mcap-ros2-support.
+//! log, and every message of each output decodes with mcap-ros1-support or mcap-ros2-support;
+//! a ROS 2 bag's offered QoS profiles are kept in its channels' metadata.
 //! Then bags that are cut short, damaged or malformed.
 
 mod common;
@@ -83,6 +84,21 @@ fn every_log_form_gives_the_grids_of_the_same_messages_in_ros2_mcap() {
             info(&dir.path().join("ros2.out.mcap"))["messages"],
             "{form}"
         );
+        if form.starts_with("ros2_") {
+            let bag = dir
+                .path()
+                .join("forms")
+                .join(form.split('/').next().unwrap());
+            let stored: serde_json::Value =
+                serde_json::from_str(&run_python(&python, "bag_qos.py", &[s(&bag)])).unwrap();
+            let stored = stored.as_object().unwrap();
+            let kinds: std::collections::BTreeSet<&str> =
+                stored.values().map(|q| q.as_str().unwrap()).collect();
+            assert_eq!(kinds.len(), 2, "{form}: /tf_static's QoS and the others'");
+            for (topic, qos) in stored {
+                assert_eq!(&got["qos"][topic], qos, "{form}: {topic}'s offered QoS");
+            }
+        }
     }
 }
 
@@ -282,6 +298,30 @@ fn a_bag_written_by_hand_reads_as_rosbag_wrote_it() {
     assert_eq!(channel["topic"], "/chatter");
     assert_eq!(channel["schema"], "std_msgs/String");
     assert_eq!(channel["schema_encoding"], "ros1msg");
+}
+
+#[test]
+fn a_db3_from_before_foxy_without_qos_profiles_is_read() {
+    let dir = tempfile::tempdir().unwrap();
+    let db3 = dir.path().join("eloquent.db3");
+    // Eloquent's tables; a std_msgs/msg/String "hi" in CDR.
+    let db = rusqlite::Connection::open(&db3).unwrap();
+    db.execute_batch(
+        "CREATE TABLE topics (id INTEGER PRIMARY KEY, name TEXT NOT NULL, type TEXT NOT NULL, \
+         serialization_format TEXT NOT NULL);
+         CREATE TABLE messages (id INTEGER PRIMARY KEY, topic_id INTEGER NOT NULL, \
+         timestamp INTEGER NOT NULL, data BLOB NOT NULL);
+         INSERT INTO topics VALUES (1, '/chatter', 'std_msgs/msg/String', 'cdr');",
+    )
+    .unwrap();
+    let cdr: &[u8] = b"\x00\x01\x00\x00\x03\x00\x00\x00hi\x00";
+    db.execute("INSERT INTO messages VALUES (1, 1, 42, ?1)", [cdr])
+        .unwrap();
+    drop(db);
+    let info = info(&db3);
+    assert_eq!(info["messages"], 1);
+    assert_eq!(info["channels"][0]["topic"], "/chatter");
+    assert_eq!(info["channels"][0]["messages"], 1);
 }
 
 #[test]

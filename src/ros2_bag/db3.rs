@@ -1,5 +1,5 @@
 //! One file of a ROS 2 bag in rosbag2's sqlite3 storage: tables `topics` (id, name, type,
-//! serialization_format, …), `messages` (id, topic_id, timestamp, data) and, since Iron,
+//! serialization_format, offered_qos_profiles, …), `messages` (id, topic_id, timestamp, data) and, since Iron,
 //! `message_definitions`.
 
 use std::collections::HashMap;
@@ -16,6 +16,8 @@ pub struct Topic {
     pub name: String,
     pub type_name: String,
     pub serialization_format: String,
+    /// The QoS profiles its publishers offered, as rosbag2 writes them (YAML), or empty.
+    pub offered_qos_profiles: String,
 }
 
 /// A message definition the file stores: its encoding (`ros2msg`, `ros2idl`) and text.
@@ -73,8 +75,20 @@ impl Db3 {
                 )));
             }
         }
+        let columns: Vec<String> = connection
+            .prepare("SELECT name FROM pragma_table_info('topics')")
+            .and_then(|mut s| s.query_map([], |r| r.get(0))?.collect())
+            .map_err(|e| fail(format!("its topics table: {e}")))?;
+        // Bags from before Foxy have no QoS column.
+        let qos = if columns.iter().any(|c| c == "offered_qos_profiles") {
+            "offered_qos_profiles"
+        } else {
+            "''"
+        };
         let topics = connection
-            .prepare("SELECT id, name, type, serialization_format FROM topics ORDER BY id")
+            .prepare(&format!(
+                "SELECT id, name, type, serialization_format, {qos} FROM topics ORDER BY id"
+            ))
             .and_then(|mut s| {
                 s.query_map([], |r| {
                     Ok(Topic {
@@ -82,6 +96,7 @@ impl Db3 {
                         name: r.get(1)?,
                         type_name: r.get(2)?,
                         serialization_format: r.get(3)?,
+                        offered_qos_profiles: r.get::<_, Option<String>>(4)?.unwrap_or_default(),
                     })
                 })?
                 .collect::<rusqlite::Result<Vec<_>>>()

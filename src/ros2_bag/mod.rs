@@ -334,6 +334,7 @@ fn add_channel(
     key: &ChannelKey,
     schema_encoding: &str,
     schema: &[u8],
+    metadata: BTreeMap<String, String>,
 ) -> u16 {
     let id = summary.channels.len() as u16 + 1;
     let existing = summary
@@ -359,7 +360,7 @@ fn add_channel(
             topic: key.topic.clone(),
             schema: Some(schema),
             message_encoding: key.encoding.clone(),
-            metadata: BTreeMap::new(),
+            metadata,
         }),
     );
     id
@@ -416,7 +417,21 @@ fn sqlite_channels(
                 }
             },
         };
-        let id = add_channel(&mut summary, &key, &encoding, text.as_bytes());
+        // As rosbag2's MCAP storage keeps it, for `ros2 bag play` to offer it again.
+        let qos = files.iter().flat_map(|f| &f.topics).find(|t| {
+            (t.name == key.topic && t.type_name == key.type_name)
+                && !t.offered_qos_profiles.is_empty()
+        });
+        let metadata = qos
+            .map(|t| {
+                (
+                    "offered_qos_profiles".into(),
+                    t.offered_qos_profiles.clone(),
+                )
+            })
+            .into_iter()
+            .collect();
+        let id = add_channel(&mut summary, &key, &encoding, text.as_bytes(), metadata);
         ids.insert(key, id);
     }
     let mut storage = Vec::with_capacity(files.len());
@@ -466,9 +481,10 @@ fn mcap_channels(readers: Vec<LogReader>) -> (Storage, mcap::Summary) {
                 type_name,
                 encoding: c.message_encoding.clone(),
             };
-            let id = *ids
-                .entry((key.clone(), data.clone()))
-                .or_insert_with(|| add_channel(&mut summary, &key, &schema_encoding, &data));
+            let id = *ids.entry((key.clone(), data.clone())).or_insert_with(|| {
+                let metadata = c.metadata.clone();
+                add_channel(&mut summary, &key, &schema_encoding, &data, metadata)
+            });
             map.insert(c.id, id);
             if let Some(stats) = &reader.summary().stats {
                 let n = stats

@@ -1,7 +1,8 @@
 """Decodes every message of a processed log (argv[1]) with the decoder of its profile
 (mcap-ros1-support or mcap-ros2-support), failing on any that does not decode, and prints as
 JSON its grids (topics under /scanmap/grid/): topic, log time, header, map info and the CRC-32
-of the cells, in file order; and how many messages of each schema were decoded."""
+of the cells, in file order; how many messages of each schema were decoded; and each channel's
+offered_qos_profiles metadata, by topic (null where it has none)."""
 import json
 import sys
 import zlib
@@ -28,4 +29,6 @@ with open(sys.argv[1], "rb") as f:
                        [o.position.x, o.position.y, o.position.z],
                        [o.orientation.x, o.orientation.y, o.orientation.z, o.orientation.w]],
                       zlib.crc32(bytes(bytearray(x & 0xFF for x in m.data)))])
-print(json.dumps({"grids": grids, "decoded": decoded}))
+    qos = {c.topic: c.metadata.get("offered_qos_profiles")
+           for c in reader.get_summary().channels.values()}
+print(json.dumps({"grids": grids, "decoded": decoded, "qos": qos}))

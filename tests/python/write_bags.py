@@ -9,7 +9,8 @@ into the folder argv[2], with the Python `rosbags` and `mcap` packages:
 - ros2_split_db3/, ros2_split_mcap/: ROS 2 bags split in two files at the middle message,
   metadata.yaml listing both, as rosbag2 writes a split bag.
 
-The ROS 2 bags hold the CDR bytes of the input unchanged."""
+The ROS 2 bags hold the CDR bytes of the input unchanged. Their topics carry offered QoS
+profiles, as a recorder stores them: /tf_static transient local, the rest volatile."""
 import shutil
 import sys
 from pathlib import Path
@@ -17,6 +18,8 @@ from pathlib import Path
 from mcap.reader import make_reader
 from ruamel.yaml import YAML
 from mcap.writer import Writer as McapWriter
+from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
+                                QosTime)
 from rosbags.rosbag1 import Writer as Bag1Writer
 from rosbags.rosbag2 import StoragePlugin, Writer as Bag2Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
@@ -27,6 +30,15 @@ ROS1 = get_typestore(Stores.ROS1_NOETIC)
 # rosbags' Noetic store has no tf2_msgs; its one message, as tf2_msgs defines it.
 ROS1.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms",
                                  "tf2_msgs/msg/TFMessage"))
+
+
+def qos(topic):
+    """The QoS a publisher of `topic` offers: a latched /tf_static, a reliable stream else."""
+    latched = topic == "/tf_static"
+    never = QosTime(0x7FFFFFFF, 0xFFFFFFFF)
+    return [Qos(QosHistory.KEEP_LAST, 1 if latched else 10, QosReliability.RELIABLE,
+                QosDurability.TRANSIENT_LOCAL if latched else QosDurability.VOLATILE,
+                never, never, QosLiveliness.AUTOMATIC, never, False)]
 
 
 def read(path):
@@ -107,7 +119,8 @@ def main():
             # Every topic in every file, as rosbag2 does when it splits.
             for topic, t, _, _ in messages:
                 if topic not in connections:
-                    connections[topic] = writer.add_connection(topic, t, typestore=ROS2)
+                    connections[topic] = writer.add_connection(
+                        topic, t, typestore=ROS2, offered_qos_profiles=qos(topic))
             for topic, t, time, data in part:
                 writer.write(connections[topic], time, data)
             writer.close()
