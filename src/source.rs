@@ -101,7 +101,7 @@ impl Source {
 
     /// Calls `visit` with every message in log-time order (and, for MCAP, each chunk before
     /// its messages); with `topics`, only the chunks or files' messages that hold them are
-    /// sure to be seen. `readers` threads read MCAP chunks ahead.
+    /// sure to be seen. `readers` threads read MCAP chunks ahead; a bag's, if any, one per core.
     pub fn for_each_read_ahead_of(
         &self,
         topics: Option<&[&str]>,
@@ -110,7 +110,10 @@ impl Source {
     ) -> Result<()> {
         match self {
             Source::Mcap(r) => r.for_each_read_ahead_of(topics, readers, visit),
-            Source::Bag(b) => b.for_each(topics, visit),
+            // bz2 chunks decompress an order of magnitude slower than zstd's, and that would
+            // bound the whole pass: a bag's chunks are read ahead on every core.
+            Source::Bag(b) if readers > 0 => b.for_each(topics, readers.max(cores()), visit),
+            Source::Bag(b) => b.for_each(topics, 0, visit),
             Source::Ros2Bag(b) => b.for_each(topics, visit),
         }
     }
@@ -176,6 +179,11 @@ pub fn info(path: &Path) -> Result<LogInfo> {
         ..Default::default()
     };
     Ok(summary_info(source.summary(), what))
+}
+
+/// The cores this process may use.
+fn cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
 /// Whether the file at `path` starts with `magic`.

@@ -12,6 +12,7 @@
 //! the schema is the type with its `message_definition` (`ros1msg`), the metadata the other
 //! fields of the connection header.
 
+mod ahead;
 mod records;
 
 use std::cmp::Reverse;
@@ -22,6 +23,7 @@ use std::sync::Arc;
 use crate::error::{Error, Result};
 use crate::mcap_io::{InputMessage, LogEvent};
 use crate::ros1;
+use ahead::InOrder;
 use records::{Fault, Fields, Record, op, record_at};
 
 /// The first line of a bag of format 2.0.
@@ -295,10 +297,13 @@ impl Bag {
     }
 
     /// Calls `visit` with every message in log-time order (ties in file order), and with each
-    /// damaged chunk; only the chunks holding messages of `topics`, if given.
+    /// damaged chunk; only the chunks holding messages of `topics`, if given. `readers`
+    /// threads read and decompress the next chunks meanwhile, taking turns (none: each chunk
+    /// is read on this thread when it is due).
     pub fn for_each(
         &self,
         topics: Option<&[&str]>,
+        readers: usize,
         mut visit: impl FnMut(LogEvent<'_>) -> Result<()>,
     ) -> Result<()> {
         let wanted: Option<Vec<u32>> = topics.map(|topics| {
@@ -319,7 +324,22 @@ impl Bag {
             })
             .collect();
         order.sort_by_key(|c| (c.start, c.at));
-        let mut next_chunk = order.into_iter().peekable();
+        let load = |k: usize| self.load(order[k]);
+        std::thread::scope(|scope| {
+            let ahead = InOrder::start(scope, order.len(), readers, &load);
+            self.merge(&order, ahead, &mut visit)
+        })
+    }
+
+    /// Gives the messages of the chunks in `order` (by start time), loaded by `ahead` in that
+    /// order, merged by log time: a chunk is loaded when its start time has come.
+    fn merge(
+        &self,
+        order: &[&ChunkInfo],
+        mut ahead: InOrder<'_, std::result::Result<Loaded, String>>,
+        visit: &mut impl FnMut(LogEvent<'_>) -> Result<()>,
+    ) -> Result<()> {
+        let mut next_chunk = order.iter().peekable();
         let mut loaded: HashMap<usize, Loaded> = HashMap::new();
         // The next message of each loaded chunk: (log time, chunk order, chunk).
         let mut heads: BinaryHeap<Reverse<(u64, usize, usize)>> = BinaryHeap::new();
@@ -334,7 +354,7 @@ impl Bag {
                     break;
                 }
                 let chunk = next_chunk.next().expect("peeked");
-                match self.load(chunk) {
+                match ahead.next().expect("a chunk for each in the order") {
                     Ok(l) if !l.messages.is_empty() => {
                         heads.push(Reverse((l.messages[0].time, serial, chunk.at)));
                         loaded.insert(chunk.at, l);
