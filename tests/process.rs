@@ -466,6 +466,7 @@ fn clouds_without_a_pose_are_skipped_with_a_warning_and_all_failing_is_an_error(
         err.contains("every cloud on /kitti/velodyne_points failed"),
         "{err}"
     );
+    assert!(err.contains("--poses odometry"), "the way out: {err}");
     assert!(!out.exists());
 }
 

@@ -307,6 +307,44 @@ fn a_cloud_outside_the_tf_time_range_is_skipped_with_its_frame_and_time() {
 }
 
 #[test]
+fn many_warnings_of_one_kind_are_shown_five_times_then_counted() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("robot.mcap");
+    let mut log = LogWriter::create(&input, &WriterParams::default()).unwrap();
+    let tf_id = log.add_channel::<TFMessage>("/tf").unwrap();
+    let points = log.add_channel::<PointCloud2>("/velodyne_points").unwrap();
+    let (fields, data, _) = driver_cloud(10);
+    for k in 0..10u64 {
+        write_world_tf(&mut log, tf_id, k * NS / 10);
+    }
+    // One cloud inside TF's samples, then 12 after them.
+    for stamp in std::iter::once(NS / 2).chain((0..12).map(|k| (5 + k) * NS)) {
+        let bytes = ros2::cdr::encode(&cloud(&fields, &data, 10, stamp)).unwrap();
+        log.write(points, stamp, &bytes).unwrap();
+    }
+    log.finish().unwrap();
+    let output = dir.path().join("out.mcap");
+    let run = run(&["process", s(&input), "-o", s(&output), "--json"]);
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{stderr}");
+    let lines: Vec<&str> = stderr.lines().filter(|l| l.starts_with("warning:")).collect();
+    assert_eq!(lines.len(), 7, "{stderr}");
+    for (k, line) in lines[..5].iter().enumerate() {
+        assert!(line.contains(&format!("at {}.000000 s", 5 + k)), "{line}");
+    }
+    assert!(lines[5].contains("counted, not shown"), "{stderr}");
+    assert_eq!(
+        lines[6],
+        "warning: 7 more were not shown (--json lists them all)"
+    );
+    let summary: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+    let listed = summary["warnings"].as_array().unwrap();
+    assert_eq!(listed.len(), 12);
+    assert!(listed[11].as_str().unwrap().contains("at 16.000000 s"));
+    assert_eq!(summary["scans"], 1);
+}
+
+#[test]
 fn several_cloud_topics_need_a_choice() {
     let dir = tempfile::tempdir().unwrap();
     let input = dir.path().join("two.mcap");

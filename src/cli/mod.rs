@@ -6,6 +6,7 @@ pub use batch::output_name;
 mod demo;
 mod evaluate;
 mod view;
+mod warnings;
 
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -553,7 +554,8 @@ fn process_log(args: &ProcessArgs, job: &Job, bar: bool, label: &str) -> Result<
         None => None,
     };
     let bar = progress_bar(0, !bar || args.out.quiet || args.out.json, "process");
-    let summary = process_observed(
+    let mut warnings = warnings::Warnings::default();
+    let processed = process_observed(
         &job.input,
         &job.output,
         &params,
@@ -564,13 +566,20 @@ fn process_log(args: &ProcessArgs, job: &Job, bar: bool, label: &str) -> Result<
                 }
                 bar.set_position(done as u64);
             }
-            Event::Warning(w) => bar.suspend(|| eprintln!("{label}warning: {w}")),
+            Event::Warning(w) => bar.suspend(|| {
+                for line in warnings.lines(label, w) {
+                    eprintln!("{line}");
+                }
+            }),
             Event::Note(n) if !args.out.quiet => bar.suspend(|| eprintln!("{label}{n}")),
             Event::Note(_) => {}
         },
         observer,
-    )
-    .with_context(|| {
+    );
+    if let Some(line) = warnings.finish(label, processed.is_ok()) {
+        bar.suspend(|| eprintln!("{line}"));
+    }
+    let summary = processed.with_context(|| {
         format!(
             "cannot process {} into {}",
             job.input.display(),

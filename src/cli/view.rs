@@ -78,10 +78,16 @@ mod with_rerun {
                 max_points: args.max_points.map(|n| n as usize),
             },
         };
-        let summary = view(&args.file, &sink, &params, &mut |w| {
-            eprintln!("warning: {w}")
-        })
-        .with_context(|| format!("cannot show {}", args.file.display()))?;
+        let mut warnings = crate::cli::warnings::Warnings::default();
+        let shown = view(&args.file, &sink, &params, &mut |w| {
+            for line in warnings.lines("", w) {
+                eprintln!("{line}");
+            }
+        });
+        if let Some(line) = warnings.finish("", shown.is_ok()) {
+            eprintln!("{line}");
+        }
+        let summary = shown.with_context(|| format!("cannot show {}", args.file.display()))?;
         if args.out.json {
             println!("{}", serde_json::to_string_pretty(&summary)?);
         } else if !args.out.quiet {

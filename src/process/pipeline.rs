@@ -12,7 +12,7 @@ use super::odometry_poses::Matched;
 use super::outputs::{Outputs, ScanTime};
 use super::passthrough::Passthrough;
 use super::pictures::PictureDir;
-use super::poses::{PoseSource, Posed};
+use super::poses::{PoseMode, PoseSource, Posed};
 use super::prepare::{Buffers, Encoding, IN_FLIGHT, Pending, Prepared, ToVoxels, prepare};
 use super::tf_poses::Waiting;
 use super::voxel_worker::{VoxelParams, VoxelWorker};
@@ -431,8 +431,14 @@ impl<'p> Run<'p> {
                 message: if c.clouds == 0 {
                     format!("no messages on {}", self.cloud_topic)
                 } else {
+                    let hint = if c.unposed == c.clouds && self.params.poses == PoseMode::Tf {
+                        " (--poses odometry, or auto, the default, poses the scans without TF)"
+                    } else {
+                        ""
+                    };
                     format!(
-                        "every cloud on {} failed ({} malformed, {} without a pose); nothing written",
+                        "every cloud on {} failed ({} malformed, {} without a pose); nothing \
+                         written{hint}",
                         self.cloud_topic, c.malformed, c.unposed
                     )
                 },
