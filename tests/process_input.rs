@@ -327,7 +327,10 @@ fn many_warnings_of_one_kind_are_shown_five_times_then_counted() {
     let run = run(&["process", s(&input), "-o", s(&output), "--json"]);
     let stderr = String::from_utf8_lossy(&run.stderr);
     assert!(run.status.success(), "{stderr}");
-    let lines: Vec<&str> = stderr.lines().filter(|l| l.starts_with("warning:")).collect();
+    let lines: Vec<&str> = stderr
+        .lines()
+        .filter(|l| l.starts_with("warning:"))
+        .collect();
     assert_eq!(lines.len(), 7, "{stderr}");
     for (k, line) in lines[..5].iter().enumerate() {
         assert!(line.contains(&format!("at {}.000000 s", 5 + k)), "{line}");
