@@ -274,26 +274,28 @@ fn malformed_clouds_are_skipped_with_a_warning_counted_and_fatal_under_strict() 
     assert!(!strict.exists());
 }
 
-#[test]
-fn a_cloud_outside_the_tf_time_range_is_skipped_with_its_frame_and_time() {
-    let dir = tempfile::tempdir().unwrap();
-    let input = dir.path().join("robot.mcap");
-    let mut log = LogWriter::create(&input, &WriterParams::default()).unwrap();
+/// A log at `path` with TF from the world to the sensor over its first second (10 samples),
+/// and a 10-point cloud at each of `stamps`.
+fn log_with_clouds_at(path: &Path, stamps: impl IntoIterator<Item = u64>) {
+    let mut log = LogWriter::create(path, &WriterParams::default()).unwrap();
     let tf_id = log.add_channel::<TFMessage>("/tf").unwrap();
     let points = log.add_channel::<PointCloud2>("/velodyne_points").unwrap();
     let (fields, data, _) = driver_cloud(10);
     for k in 0..10u64 {
         write_world_tf(&mut log, tf_id, k * NS / 10);
     }
-    for stamp in [NS / 2, 5 * NS] {
-        log.write(
-            points,
-            stamp,
-            &ros2::cdr::encode(&cloud(&fields, &data, 10, stamp)).unwrap(),
-        )
-        .unwrap();
+    for stamp in stamps {
+        let bytes = ros2::cdr::encode(&cloud(&fields, &data, 10, stamp)).unwrap();
+        log.write(points, stamp, &bytes).unwrap();
     }
     log.finish().unwrap();
+}
+
+#[test]
+fn a_cloud_outside_the_tf_time_range_is_skipped_with_its_frame_and_time() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("robot.mcap");
+    log_with_clouds_at(&input, [NS / 2, 5 * NS]);
     let output = dir.path().join("out.mcap");
     let run = run(&["process", s(&input), "-o", s(&output)]);
     let stderr = String::from_utf8_lossy(&run.stderr);
@@ -310,19 +312,11 @@ fn a_cloud_outside_the_tf_time_range_is_skipped_with_its_frame_and_time() {
 fn many_warnings_of_one_kind_are_shown_five_times_then_counted() {
     let dir = tempfile::tempdir().unwrap();
     let input = dir.path().join("robot.mcap");
-    let mut log = LogWriter::create(&input, &WriterParams::default()).unwrap();
-    let tf_id = log.add_channel::<TFMessage>("/tf").unwrap();
-    let points = log.add_channel::<PointCloud2>("/velodyne_points").unwrap();
-    let (fields, data, _) = driver_cloud(10);
-    for k in 0..10u64 {
-        write_world_tf(&mut log, tf_id, k * NS / 10);
-    }
     // One cloud inside TF's samples, then 12 after them.
-    for stamp in std::iter::once(NS / 2).chain((0..12).map(|k| (5 + k) * NS)) {
-        let bytes = ros2::cdr::encode(&cloud(&fields, &data, 10, stamp)).unwrap();
-        log.write(points, stamp, &bytes).unwrap();
-    }
-    log.finish().unwrap();
+    log_with_clouds_at(
+        &input,
+        std::iter::once(NS / 2).chain((0..12).map(|k| (5 + k) * NS)),
+    );
     let output = dir.path().join("out.mcap");
     let run = run(&["process", s(&input), "-o", s(&output), "--json"]);
     let stderr = String::from_utf8_lossy(&run.stderr);
