@@ -2,11 +2,12 @@
 //! records, uncompressed or bz2 or lz4, then an index of connections and chunk infos at the
 //! end.
 //!
-//! Messages come out in log-time order, chunk by chunk: a chunk is read when the earliest
+//! Messages come out in log-time order, chunk by chunk: a chunk is taken when the earliest
 //! message not yet given could be in it (its start time from the index has come), so memory
-//! holds only the chunks that overlap in time. A bag without a sound index — a recording that
-//! stopped before rosbag closed it — is scanned record by record first, as far as it is
-//! complete, and read the same way from what the scan found.
+//! holds only the chunks that overlap in time, and the next one each reading thread holds
+//! ready (`ahead.rs`). A bag without a sound index — a recording that stopped before rosbag
+//! closed it — is scanned record by record first, as far as it is complete, and read the
+//! same way from what the scan found.
 //!
 //! Connections become MCAP channels as `mcap convert` makes them: the id is the connection's,
 //! the schema is the type with its `message_definition` (`ros1msg`), the metadata the other
