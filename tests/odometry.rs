@@ -183,23 +183,13 @@ fn rerun_imports_the_odometry_tf_as_transforms() {
     let (_, log) = bare_drive(dir.path(), 6, &[]);
     process(&log, &[]);
     let rrd = dir.path().join("out.rrd");
-    let rerun = rerun_cli(&python);
-    let convert = std::process::Command::new(&rerun)
-        .args([
-            "mcap",
-            "convert",
-            s(&dir.path().join("out.mcap")),
-            "-o",
-            s(&rrd),
-        ])
-        .env("RERUN_ANALYTICS", "0")
-        .output()
-        .unwrap();
-    assert!(
-        convert.status.success(),
-        "{}",
-        String::from_utf8_lossy(&convert.stderr)
+    let processed = dir.path().join("out.mcap");
+    run_rerun(
+        &python,
+        &["mcap", "convert", s(&processed), "-o", s(&rrd)],
+        "rerun mcap convert",
     );
+    let rerun = rerun_cli(&python);
     let rows: Value = serde_json::from_str(&run_python(
         &python,
         "rrd_rows.py",

@@ -22,7 +22,8 @@ impl<'scope, T: Send + 'scope> InOrder<'scope, T> {
         readers: usize,
         load: &'scope (dyn Fn(usize) -> T + Sync),
     ) -> Self {
-        let turns = (0..readers.min(count))
+        let readers = readers.min(count);
+        let turns = (0..readers)
             .map(|first| {
                 let (sender, turn) = sync_channel(0);
                 scope.spawn(move || {

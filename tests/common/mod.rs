@@ -154,18 +154,27 @@ pub fn rerun_cli(python: &Path) -> PathBuf {
     python.with_file_name("rerun")
 }
 
-/// Asserts that `rerun rrd verify` finds the recording at `rrd` sound.
-pub fn assert_rrd_verifies(python: &Path, rrd: &Path) {
-    let verify = std::process::Command::new(rerun_cli(python))
-        .args(["rrd", "verify", s(rrd)])
+/// Runs the `rerun` CLI beside [`python`] with `args`; it must succeed (`what` names the
+/// run in the failure).
+pub fn run_rerun(python: &Path, args: &[&str], what: &str) {
+    let run = std::process::Command::new(rerun_cli(python))
+        .args(args)
         .env("RERUN_ANALYTICS", "0")
         .output()
         .unwrap();
     assert!(
-        verify.status.success(),
-        "{}: {}",
-        rrd.display(),
-        String::from_utf8_lossy(&verify.stderr)
+        run.status.success(),
+        "{what}: {}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+}
+
+/// Asserts that `rerun rrd verify` finds the recording at `rrd` sound.
+pub fn assert_rrd_verifies(python: &Path, rrd: &Path) {
+    run_rerun(
+        python,
+        &["rrd", "verify", s(rrd)],
+        &rrd.display().to_string(),
     );
 }
 
