@@ -34,6 +34,7 @@ pub mod input;
 pub mod interrupt;
 pub mod kitti;
 pub mod kitti_raw;
+pub mod loops;
 pub mod math;
 pub mod mcap_io;
 pub mod names;

@@ -86,7 +86,8 @@ fn a_bare_log_is_mapped_with_poses_from_scan_matching_and_auto_says_why() {
         "{stderr}"
     );
     assert_eq!(summary["poses"], "odometry");
-    assert_eq!(summary["world_frame"], "odom");
+    // Loop closure's corrected frame, above odometry's own `odom`.
+    assert_eq!(summary["world_frame"], "map");
     assert_eq!(summary["scans"], 40);
     assert_eq!(summary["odometry"]["predicted"], 0);
     let error = relative_error(&truth(&seq), &poses);
@@ -147,7 +148,15 @@ fn odometry_and_its_tf_decode_with_mcap_ros2_and_match_the_trajectory() {
             );
         }
         assert_eq!(m["pose"]["covariance"].as_array().unwrap().len(), 36);
-        let transform = &t["message"]["transforms"][0];
+        // map → odom, the correction (none on a drive that does not come back), then
+        // odom → velodyne, the odometry.
+        let transforms = t["message"]["transforms"].as_array().unwrap();
+        assert_eq!(transforms.len(), 2);
+        assert_eq!(transforms[0]["header"]["frame_id"], "map");
+        assert_eq!(transforms[0]["child_frame_id"], "odom");
+        assert_eq!(transforms[0]["transform"]["translation"]["x"], 0.0);
+        assert_eq!(transforms[0]["transform"]["rotation"]["w"], 1.0);
+        let transform = &transforms[1];
         assert_eq!(transform["header"]["frame_id"], "odom");
         assert_eq!(transform["child_frame_id"], "velodyne");
         let x = transform["transform"]["translation"]["x"].as_f64().unwrap();
@@ -197,13 +206,14 @@ fn rerun_imports_the_odometry_tf_as_transforms() {
     ))
     .unwrap();
     let rows = &rows["rows"];
+    // map → odom and odom → velodyne for each scan.
     for column in [
         "tf Transform3D:translation",
         "tf Transform3D:quaternion",
         "tf Transform3D:parent_frame",
         "tf Transform3D:child_frame",
     ] {
-        assert_eq!(rows[column], 6, "{column}: {rows}");
+        assert_eq!(rows[column], 12, "{column}: {rows}");
     }
 }
 

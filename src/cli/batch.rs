@@ -10,7 +10,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use anyhow::{Context, Result, bail};
 
-use super::{Job, ProcessArgs, process_log};
+use super::process::{Job, ProcessArgs, process_log};
 
 /// How one log of the batch went.
 #[derive(Debug, serde::Serialize)]

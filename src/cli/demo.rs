@@ -8,7 +8,11 @@ use crate::process::Method;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 
+use super::process::{ProcessArgs, print_process_summary, process_log};
 use super::*;
+use crate::odometry::OdometryParams;
+use crate::process::PoseMode;
+use crate::trajectory::TrajectoryFormat;
 
 #[derive(Debug, Args)]
 pub(super) struct DemoArgs {
@@ -76,6 +80,8 @@ pub(super) fn run_demo(args: DemoArgs) -> Result<ExitCode> {
         max_range: OdometryParams::default().max_range,
         min_range: OdometryParams::default().min_range,
         no_deskew: false,
+        no_loop_closure: false,
+        pose_graph_out: None,
         resolution: 0.2,
         extent: 80.0,
         windows: vec![5, 10, 15],

@@ -5,6 +5,7 @@ mod batch;
 pub use batch::output_name;
 mod demo;
 mod evaluate;
+mod process;
 mod view;
 mod warnings;
 
@@ -20,13 +21,9 @@ use crate::convert::{ConvertParams, ConvertSummary, Dataset, convert};
 use crate::kitti::{Sequence, SequenceOptions};
 use crate::kitti_raw::{self, RawDrive};
 use crate::mcap_io::{Compression, WriterParams};
-use crate::odometry::OdometryParams;
-use crate::process::{
-    Event, MapperParams, Method, PoseMode, ProcessParams, ProcessSummary, process_observed,
-};
 use crate::scan_folder::{self, ScanFolder, ScanFolderOptions};
-use crate::synth::{LidarParams, SynthParams, write_sequence};
-use crate::trajectory::TrajectoryFormat;
+use crate::synth::{LidarParams, Route, SynthParams, write_sequence};
+use process::ProcessArgs;
 
 /// LiDAR logs into MCAP, and maps out of them.
 #[derive(Debug, Parser)]
@@ -150,155 +147,6 @@ struct ConvertArgs {
 }
 
 #[derive(Debug, Args)]
-struct ProcessArgs {
-    /// The ROS 2 MCAP logs to read (PointCloud2 + TF): one with -o, any number with --out-dir.
-    #[arg(required = true, num_args = 1..)]
-    input: Vec<PathBuf>,
-    /// The MCAP log to write: every input message plus the /scanmap/ topics.
-    #[arg(
-        long,
-        short,
-        required_unless_present = "out_dir",
-        conflicts_with = "out_dir"
-    )]
-    output: Option<PathBuf>,
-    /// Process a batch: each input's output goes here, under the input's file name.
-    #[arg(long)]
-    out_dir: Option<PathBuf>,
-    /// Logs processed at once in a batch. They share one thread pool; memory grows with N.
-    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u64).range(1..=64))]
-    jobs: u64,
-    /// The PointCloud2 topic (default: the log's only one).
-    #[arg(long)]
-    cloud_topic: Option<String>,
-    /// The fixed frame (default: world, or the root of the TF tree; odom for poses from scan
-    /// matching alone).
-    #[arg(long)]
-    world_frame: Option<String>,
-    /// Where poses come from: auto (TF when it connects the clouds' frame to a world frame,
-    /// else scan matching), tf, odometry (scan matching alone), or tf-init (scan matching
-    /// guided by TF's motion).
-    #[arg(long, value_enum, default_value_t = PoseMode::Auto)]
-    poses: PoseMode,
-    /// Scan matching: the local map's voxel size in metres (scans are thinned to half of it
-    /// for the map and 1.5 times it for matching).
-    #[arg(long, default_value_t = OdometryParams::default().voxel)]
-    odometry_voxel: f64,
-    /// Scan matching: returns farther than this many metres are dropped.
-    #[arg(long, default_value_t = OdometryParams::default().max_range)]
-    max_range: f64,
-    /// Scan matching: returns closer than this many metres are dropped (the platform).
-    #[arg(long, default_value_t = OdometryParams::default().min_range)]
-    min_range: f64,
-    /// Scan matching: do not deskew clouds that carry per-point times (t, time or timestamp).
-    #[arg(long)]
-    no_deskew: bool,
-    /// Grid cell size in metres.
-    #[arg(long, default_value_t = 0.2)]
-    resolution: f64,
-    /// Side of the per-scan and window grids in metres.
-    #[arg(long, default_value_t = 80.0)]
-    extent: f64,
-    /// Sliding window sizes in scans, comma-separated.
-    #[arg(long, value_delimiter = ',', default_values_t = [5usize, 10, 15])]
-    windows: Vec<usize>,
-    /// How grids are made.
-    #[arg(long, value_enum, default_value_t = Method::Raycast)]
-    method: Method,
-    /// Publish the voxel cloud's increments every K scans, and the map and trajectory at K, 2K,
-    /// 4K, … scans and after the last (each holds everything so far).
-    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..))]
-    map_every: u64,
-    /// Also log to Rerun as it maps: save:OUT.rrd, spawn, connect or connect:URL.
-    #[arg(long, value_name = "TARGET")]
-    rerun: Option<String>,
-    /// Voxel size of the accumulated map cloud in metres.
-    #[arg(long, default_value_t = 0.2)]
-    voxel: f64,
-    /// Write a PNG per grid message, the final map (PNG, PGM + YAML) and a top-down cloud image
-    /// into this folder (created; must not hold files).
-    #[arg(long)]
-    png_dir: Option<PathBuf>,
-    /// Any malformed or unposed cloud is fatal.
-    #[arg(long)]
-    strict: bool,
-    /// Write the sensor's trajectory to this file, a line per mapped scan (with --out-dir, a
-    /// folder: one file per log, named after it, .txt).
-    #[arg(long, value_name = "FILE")]
-    trajectory_out: Option<PathBuf>,
-    /// The trajectory file's layout: tum (stamp x y z qx qy qz qw, as evo and KISS-ICP read
-    /// it) or kitti (the 12 numbers of a 3x4 [R|t]).
-    #[arg(long, value_enum, default_value_t = TrajectoryFormat::Tum)]
-    trajectory_format: TrajectoryFormat,
-    #[command(flatten)]
-    log: LogFlags,
-    #[command(flatten)]
-    out: OutputFlags,
-}
-
-impl ProcessArgs {
-    fn params(&self) -> Result<ProcessParams> {
-        let positive = |name: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(v)
-            } else {
-                Err(anyhow::anyhow!(
-                    "{name} must be a positive number of metres, not {v}"
-                ))
-            }
-        };
-        let resolution = positive("--resolution", self.resolution)?;
-        let extent = positive("--extent", self.extent)?;
-        if extent / resolution > 20_000.0 {
-            bail!("--extent {extent} at --resolution {resolution} is more than 20000 cells a side");
-        }
-        if self.windows.contains(&0) {
-            bail!("--windows takes sizes of at least 1 scan");
-        }
-        if let Some(n) = self.windows.iter().find(|&&n| n > MAX_WINDOW) {
-            bail!(
-                "--windows {n}: a window keeps the evidence of each of its scans, so sizes go up \
-                 to {MAX_WINDOW} scans; for longer spans use the map (/scanmap/grid/map)"
-            );
-        }
-        let max_range = positive("--max-range", self.max_range)?;
-        if !(self.min_range.is_finite() && self.min_range >= 0.0 && self.min_range < max_range) {
-            bail!(
-                "--min-range must be at least 0 and less than --max-range {max_range}, not {}",
-                self.min_range
-            );
-        }
-        Ok(ProcessParams {
-            cloud_topic: self.cloud_topic.clone(),
-            world_frame: self.world_frame.clone(),
-            poses: self.poses,
-            odometry: OdometryParams {
-                voxel: positive("--odometry-voxel", self.odometry_voxel)?,
-                max_range,
-                min_range: self.min_range,
-                deskew: !self.no_deskew,
-                ..OdometryParams::default()
-            },
-            mapper: MapperParams {
-                method: self.method,
-                resolution,
-                extent,
-                windows: self.windows.clone(),
-                ..MapperParams::default()
-            },
-            map_every: self.map_every as usize,
-            voxel: positive("--voxel", self.voxel)?,
-            strict: self.strict,
-            writer: self.log.writer_params(PROCESS_ZSTD_LEVEL),
-            png_dir: self.png_dir.clone(),
-            trajectory_out: self.trajectory_out.clone(),
-            trajectory_format: self.trajectory_format,
-            ..ProcessParams::default()
-        })
-    }
-}
-
-#[derive(Debug, Args)]
 struct InfoArgs {
     /// The MCAP log.
     file: PathBuf,
@@ -329,6 +177,22 @@ struct SynthShape {
     /// deskewing can be tested.
     #[arg(long)]
     motion_distortion: bool,
+    /// The route: a curving street, laps of a city block (loop), or a straight street whose
+    /// blocks repeat every 60 m (aliased).
+    #[arg(long, value_enum, default_value_t = Route::Street)]
+    route: Route,
+    /// With `--route loop`: drive this many laps (the scan count follows from it, in place of
+    /// `--scans`).
+    #[arg(long, value_parser = positive_laps)]
+    laps: Option<f64>,
+}
+
+/// A lap count: positive, finite and not absurd.
+fn positive_laps(text: &str) -> std::result::Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 && v <= 100.0 => Ok(v),
+        _ => Err(format!("{text:?} is not a lap count between 0 and 100")),
+    }
 }
 
 /// A finite number, for flags where NaN or infinity mean nothing.
@@ -340,9 +204,18 @@ fn finite(text: &str) -> std::result::Result<f64, String> {
 }
 
 impl SynthShape {
-    fn params(&self) -> SynthParams {
-        SynthParams {
-            scans: self.scans,
+    fn params(&self) -> Result<SynthParams> {
+        let defaults = SynthParams::default();
+        let scans = match (self.laps, self.route.lap_length()) {
+            (None, _) => self.scans,
+            (Some(laps), Some(lap)) => {
+                (laps * lap / (defaults.speed / defaults.rate_hz)).ceil() as usize + 1
+            }
+            (Some(_), None) => bail!("--laps is for --route loop"),
+        };
+        Ok(SynthParams {
+            scans,
+            route: self.route,
             seed: self.seed,
             lidar: LidarParams {
                 beams: self.beams as usize,
@@ -351,8 +224,8 @@ impl SynthShape {
             },
             turn_rate_deg_s: self.turn_rate,
             motion_distortion: self.motion_distortion,
-            ..SynthParams::default()
-        }
+            ..defaults
+        })
     }
 }
 
@@ -370,7 +243,7 @@ struct SynthArgs {
 pub fn run(cli: Cli) -> Result<ExitCode> {
     match cli.command {
         Command::Convert(args) => run_convert(args),
-        Command::Process(args) => run_process(args),
+        Command::Process(args) => process::run_process(args),
         Command::Info(args) => run_info(args),
         Command::Synth(args) => run_synth(args),
         Command::View(args) => view::run_view(args),
@@ -514,132 +387,6 @@ fn run_convert(args: ConvertArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// One log of a `process` run: what to read and where its outputs go.
-struct Job {
-    input: PathBuf,
-    output: PathBuf,
-    png_dir: Option<PathBuf>,
-    trajectory_out: Option<PathBuf>,
-}
-
-impl ProcessArgs {
-    /// The single log to process (without --out-dir).
-    fn job(&self) -> Result<Job> {
-        let (Some(output), [input]) = (&self.output, self.input.as_slice()) else {
-            bail!("several inputs need --out-dir DIR (and -o names a single output)");
-        };
-        Ok(Job {
-            input: input.clone(),
-            output: output.clone(),
-            png_dir: self.png_dir.clone(),
-            trajectory_out: self.trajectory_out.clone(),
-        })
-    }
-}
-
-/// Processes one log, with a progress bar if `bar`; warnings go to stderr after `label`.
-fn process_log(args: &ProcessArgs, job: &Job, bar: bool, label: &str) -> Result<ProcessSummary> {
-    let mut params = args.params()?;
-    params.png_dir = job.png_dir.clone();
-    params.trajectory_out = job.trajectory_out.clone();
-    #[cfg(feature = "rerun")]
-    let mut logger = args.rerun.as_deref().map(view::scene_logger).transpose()?;
-    #[cfg(feature = "rerun")]
-    let observer = logger
-        .as_mut()
-        .map(|l| l as &mut dyn crate::process::Observer);
-    #[cfg(not(feature = "rerun"))]
-    let observer = match args.rerun {
-        Some(_) => return Err(view::no_rerun()),
-        None => None,
-    };
-    let bar = progress_bar(0, !bar || args.out.quiet || args.out.json, "process");
-    let mut warnings = warnings::Warnings::default();
-    let processed = process_observed(
-        &job.input,
-        &job.output,
-        &params,
-        &mut |event| match event {
-            Event::Progress { done, total } => {
-                if bar.length() != Some(total as u64) {
-                    bar.set_length(total as u64);
-                }
-                bar.set_position(done as u64);
-            }
-            Event::Warning(w) => bar.suspend(|| {
-                for line in warnings.lines(label, w) {
-                    eprintln!("{line}");
-                }
-            }),
-            Event::Note(n) if !args.out.quiet => bar.suspend(|| eprintln!("{label}{n}")),
-            Event::Note(_) => {}
-        },
-        observer,
-    );
-    if let Some(line) = warnings.finish(label, processed.is_ok()) {
-        bar.suspend(|| eprintln!("{line}"));
-    }
-    let summary = processed.with_context(|| {
-        format!(
-            "cannot process {} into {}",
-            job.input.display(),
-            job.output.display()
-        )
-    })?;
-    bar.finish_and_clear();
-    #[cfg(feature = "rerun")]
-    if let Some(logger) = logger
-        && let Some(rrd) = logger
-            .finish()
-            .context("cannot finish the Rerun recording")?
-        && !args.out.quiet
-        && !args.out.json
-    {
-        println!(
-            "wrote {} (open it with: rerun {})",
-            rrd.display(),
-            rrd.display()
-        );
-    }
-    Ok(summary)
-}
-
-fn print_process_summary(summary: &ProcessSummary, out: &OutputFlags) -> Result<()> {
-    if out.json {
-        println!("{}", serde_json::to_string_pretty(summary)?);
-    } else if !out.quiet {
-        println!(
-            "wrote {}: {} of {} clouds mapped ({} malformed, {} without a pose), {} points; \
-             {} messages copied, {} added, {:.1} MB in {:.2} s ({:.1} scans/s)",
-            summary.output.display(),
-            summary.scans,
-            summary.clouds,
-            summary.malformed,
-            summary.unposed,
-            summary.points,
-            summary.copied,
-            summary.added,
-            summary.output_bytes as f64 / 1e6,
-            summary.seconds,
-            summary.scans_per_s
-        );
-        if let Some(dir) = &summary.png_dir {
-            println!("pictures: {} files in {}", summary.pictures, dir.display());
-        }
-    }
-    Ok(())
-}
-
-fn run_process(args: ProcessArgs) -> Result<ExitCode> {
-    bound_allocator();
-    if args.out_dir.is_some() {
-        return batch::run(&args);
-    }
-    let summary = process_log(&args, &args.job()?, true, "")?;
-    print_process_summary(&summary, &args.out)?;
-    Ok(ExitCode::SUCCESS)
-}
-
 /// Runs `convert`, `process` (of one log), `info` or `synth` as the command line `argv` (without the
 /// program name) says, and returns the summary `--json` would print, instead of printing it.
 /// Warnings go to stderr as on the command line. For callers in this process: the Python
@@ -650,8 +397,8 @@ pub fn summary(argv: &[String]) -> Result<serde_json::Value> {
     Ok(match cli.command {
         Command::Convert(args) => serde_json::to_value(convert_sequence(&args)?)?,
         Command::Process(args) if args.out_dir.is_none() => {
-            bound_allocator();
-            serde_json::to_value(process_log(&args, &args.job()?, false, "")?)?
+            process::bound_allocator();
+            serde_json::to_value(process::process_log(&args, &args.job()?, false, "")?)?
         }
         Command::Info(args) => serde_json::to_value(crate::source::info(&args.file)?)?,
         Command::Synth(args) => {
@@ -675,7 +422,7 @@ fn synthesize(dir: &Path, shape: &SynthShape, quiet: bool) -> Result<crate::synt
     if shape.scans == 0 {
         bail!("--scans must be at least 1");
     }
-    let params = shape.params();
+    let params = shape.params()?;
     let bar = progress_bar(params.scans, quiet, "synth");
     let summary = write_sequence(dir, &params, &mut |done| bar.set_position(done as u64))
         .with_context(|| format!("cannot write the synthetic sequence to {}", dir.display()))?;
@@ -698,20 +445,4 @@ fn run_synth(args: SynthArgs) -> Result<ExitCode> {
         );
     }
     Ok(ExitCode::SUCCESS)
-}
-
-/// glibc's malloc raises its mmap threshold as large blocks are freed, and then keeps such
-/// blocks on its heaps: the peak memory of `process` would creep up with the length of a log.
-/// A fixed 1 MiB threshold (which turns the adjustment off) keeps big buffers in mappings of
-/// their own, returned when freed; the per-scan buffers are reused instead of freed. Up to
-/// 8 MiB of free heap is kept rather than returned and faulted in again page by page.
-/// (`convert` holds no state across scans and keeps the defaults.)
-fn bound_allocator() {
-    #[cfg(all(target_os = "linux", target_env = "gnu"))]
-    // SAFETY: mallopt only sets a tuning parameter; no allocation is in flight on another
-    // thread here, before processing starts.
-    unsafe {
-        libc::mallopt(libc::M_MMAP_THRESHOLD, 1 << 20);
-        libc::mallopt(libc::M_TRIM_THRESHOLD, 8 << 20);
-    }
 }

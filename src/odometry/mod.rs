@@ -177,6 +177,9 @@ pub struct Estimate {
     /// The fit's covariance, row-major, x y z then rotations about X Y Z (the ROS order), in
     /// the world frame; `None` for the first scan and predictions.
     pub covariance: Option<[f64; 36]>,
+    /// The motion and its seconds the scan's points were deskewed by, in place, if they were:
+    /// [`deskew::deskew`] by it turns the points as they came into those registered.
+    pub deskewed_by: Option<(Isometry, f64)>,
 }
 
 /// Why a scan was not used.
@@ -271,8 +274,10 @@ impl Odometry {
     ) -> Result<Estimate, Skipped> {
         let predicted = self.predicted_motion(stamp_ns, guess);
         let deskewing = self.params.deskew && !times.is_empty() && times.len() == points.len();
+        let mut deskewed_by = None;
         let raw = match predicted {
             Some((motion, dt)) if deskewing && dt > 0.0 => {
+                deskewed_by = Some((motion, dt));
                 // The points as they came, in a buffer kept between scans.
                 let mut raw = std::mem::take(&mut self.raw);
                 raw.clear();
@@ -293,6 +298,7 @@ impl Odometry {
                 iterations: 0,
                 threshold: 3.0 * self.threshold.sigma(),
                 covariance: None,
+                deskewed_by: None,
             };
             if deskewing {
                 self.first_raw = Some((points.to_vec(), times.to_vec()));
@@ -355,6 +361,7 @@ impl Odometry {
                 }
                 points.copy_from_slice(raw);
                 deskew::deskew(points, times, &motion, *dt);
+                deskewed_by = Some((motion, *dt));
                 (frame, source) = self.thin(points)?;
                 let again = icp::align(&source, &self.map, &pose, &limits);
                 iterations += again.iterations;
@@ -402,6 +409,7 @@ impl Odometry {
             iterations,
             threshold: limits.threshold,
             covariance,
+            deskewed_by,
         })
     }
 

@@ -15,8 +15,10 @@
 //! cloud's own thread (`voxel_worker`), which takes them in order whatever order they arrive
 //! in, so the output does not depend on timing.
 
+mod fixed_poses;
 mod odometry_poses;
 mod outputs;
+mod passes;
 mod passthrough;
 mod pictures;
 mod pipeline;
@@ -29,13 +31,14 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 pub use crate::grid::mapper::{MapperParams, Method, Observation, ScanGrids};
-pub use odometry_poses::ODOMETRY_FRAME;
+pub use odometry_poses::{MAP_FRAME, ODOMETRY_FRAME};
 pub use poses::PoseMode;
 pub use tf_poses::{MAX_TF_WAIT_NS, MAX_WAITING};
 
 use crate::error::Result;
 use crate::grid::GridWindow;
 use crate::input;
+use crate::loops::{LoopParams, LoopSummary};
 use crate::math::Isometry;
 use crate::mcap_io::WriterParams;
 use crate::names::GridKind;
@@ -44,7 +47,6 @@ use crate::pointcloud::Point;
 use crate::source::Source;
 use crate::tf::TfParams;
 use crate::trajectory::TrajectoryFormat;
-use pipeline::Run;
 
 /// What `process` does beyond the defaults.
 #[derive(Debug, Clone)]
@@ -58,6 +60,10 @@ pub struct ProcessParams {
     pub poses: PoseMode,
     /// Scan matching, when it poses the clouds.
     pub odometry: OdometryParams,
+    /// Loop closure of scan matching's poses; `None` for odometry alone. Default on.
+    pub loops: Option<LoopParams>,
+    /// Where to write the pose graph as g2o text, if anywhere.
+    pub pose_graph_out: Option<PathBuf>,
     /// Grids.
     pub mapper: MapperParams,
     /// Publish the map and trajectory every this many scans (and after the last). Default 10.
@@ -98,6 +104,8 @@ impl Default for ProcessParams {
             world_frame: None,
             poses: PoseMode::Auto,
             odometry: OdometryParams::default(),
+            loops: Some(LoopParams::default()),
+            pose_graph_out: None,
             mapper: MapperParams::default(),
             map_every: 10,
             voxel: 0.2,
@@ -140,6 +148,9 @@ pub struct ProcessSummary {
     pub poses: PoseMode,
     /// What scan matching did, when it posed the clouds.
     pub odometry: Option<OdometrySummary>,
+    /// What loop closure did, when it ran.
+    #[serde(flatten)]
+    pub loops: Option<LoopSummary>,
     /// Grid method.
     pub method: Method,
     /// Clouds on the cloud topic.
@@ -211,6 +222,12 @@ pub trait Observer {
     ) -> Result<()>;
     /// An increment of the voxel map cloud.
     fn map_points(&mut self, index: usize, stamp_ns: u64, points: &[Point]) -> Result<()>;
+    /// The accepted loop closures, a line each between the two places (world frame), once
+    /// after the last scan.
+    fn loop_closures(&mut self, stamp_ns: u64, lines: &[[[f64; 3]; 2]]) -> Result<()> {
+        let _ = (stamp_ns, lines);
+        Ok(())
+    }
 }
 
 /// Processes the log at `input` into `output`.
@@ -234,34 +251,5 @@ pub fn process_observed<'a>(
     let started = Instant::now();
     let reader = Source::open(input, params.strict)?;
     let topic = input::choose_cloud_topic(reader.summary(), params.cloud_topic.as_deref(), input)?;
-    let total = message_count(reader.summary(), &topic);
-    let mut run = Run::start(&reader, output, params, topic, observer, events)?;
-    // One thread reads and decompresses the next chunk while this one writes: decompressing
-    // point clouds is a large part of this thread's work otherwise. Each reader holds a chunk
-    // more in memory, and the pool keeps both cores busy meanwhile.
-    reader.for_each_read_ahead_of(None, 1, |event| {
-        let done = run.visit(event, events)?;
-        events(Event::Progress { done, total });
-        Ok(())
-    })?;
-    run.finish(output, started, events)
-}
-
-/// The messages on `topic`, from the log's statistics (0 if it has none).
-fn message_count(summary: &mcap::Summary, topic: &str) -> usize {
-    let Some(stats) = &summary.stats else {
-        return 0;
-    };
-    summary
-        .channels
-        .values()
-        .filter(|c| c.topic == topic)
-        .map(|c| {
-            stats
-                .channel_message_counts
-                .get(&c.id)
-                .copied()
-                .unwrap_or(0)
-        })
-        .sum::<u64>() as usize
+    passes::run(&reader, output, params, topic, observer, events, started)
 }

@@ -5,11 +5,16 @@ use std::time::Instant;
 
 use super::prepare::Pending;
 use super::tf_poses::TfPoses;
+use crate::loops::{LoopCloser, LoopParams};
 use crate::math::Isometry;
 use crate::odometry::{Estimate, Odometry, OdometryParams, Skipped, Status};
 
 /// The world frame of poses from odometry alone, after REP 105.
 pub const ODOMETRY_FRAME: &str = "odom";
+
+/// The world frame of poses from odometry corrected by loop closure, after REP 105: it
+/// coincides with [`ODOMETRY_FRAME`] at the first scan.
+pub const MAP_FRAME: &str = "map";
 
 /// Poses from odometry.
 pub(super) struct OdometryPoses {
@@ -18,8 +23,13 @@ pub(super) struct OdometryPoses {
     /// scans being registered and ray cast there, and each scan's pose is what every later
     /// scan waits for.
     pool: rayon::ThreadPool,
-    /// The world frame: `--world-frame`, else [`ODOMETRY_FRAME`] (or TF's, with tf-init).
+    /// The world frame: `--world-frame`, else [`ODOMETRY_FRAME`], or [`MAP_FRAME`] with loop
+    /// closure (or TF's, with tf-init).
     pub world: String,
+    /// With loop closure of odometry's own frame: [`ODOMETRY_FRAME`], below the world frame.
+    pub odom_frame: Option<String>,
+    /// Loop closure, fed every scan posed.
+    pub loops: Option<LoopCloser>,
     /// With tf-init: TF, for the first pose and the motion guesses.
     pub tf: Option<TfPoses>,
     /// TF's pose of the last scan, with tf-init.
@@ -45,9 +55,19 @@ pub(super) struct Matched {
 }
 
 impl OdometryPoses {
-    /// Odometry in `world` (else [`ODOMETRY_FRAME`]); with `tf`, refining TF's motion.
-    pub fn new(params: OdometryParams, world: Option<String>, tf: Option<TfPoses>) -> Self {
+    /// Odometry in `world` (else [`ODOMETRY_FRAME`], or [`MAP_FRAME`] with `loops`); with `tf`,
+    /// refining TF's motion.
+    pub fn new(
+        params: OdometryParams,
+        world: Option<String>,
+        tf: Option<TfPoses>,
+        loops: Option<LoopParams>,
+    ) -> Self {
         let threads = std::thread::available_parallelism().map_or(2, |n| n.get());
+        let closing = loops.is_some() && tf.is_none();
+        let world =
+            world.unwrap_or_else(|| if closing { MAP_FRAME } else { ODOMETRY_FRAME }.to_string());
+        let odom_frame = (closing && world != ODOMETRY_FRAME).then(|| ODOMETRY_FRAME.to_string());
         OdometryPoses {
             odometry: Odometry::new(params),
             pool: rayon::ThreadPoolBuilder::new()
@@ -55,7 +75,9 @@ impl OdometryPoses {
                 .thread_name(|i| format!("odometry-{i}"))
                 .build()
                 .expect("threads can be started"),
-            world: world.unwrap_or_else(|| ODOMETRY_FRAME.to_string()),
+            world,
+            odom_frame,
+            loops: loops.map(LoopCloser::new),
             tf,
             last_tf: None,
             last: None,
@@ -95,6 +117,10 @@ impl OdometryPoses {
         });
         self.seconds += started.elapsed().as_secs_f64();
         let estimate = result?;
+        if let Some(loops) = &mut self.loops {
+            self.pool
+                .install(|| loops.add(&estimate.pose, &cloud.points));
+        }
         self.last_tf = from_tf;
         let at = format!("scan at {:.6} s", stamp_ns as f64 / 1e9);
         let mut warning = None;

@@ -16,6 +16,9 @@ use crate::names::{self, GridKind};
 use crate::png::TopView;
 use crate::pointcloud::{self, Point};
 use crate::profile::Profile;
+use crate::ros2::markers::{
+    ColorRGBA, LINE_LIST, Marker, MarkerArray, Ros1Marker, Ros1MarkerArray,
+};
 use crate::ros2::{
     self, Header, OccupancyGrid, Odometry, Path as PathMsg, PointCloud2, PoseStamped,
     PoseWithCovariance, TFMessage, Time, TransformStamped, Twist, TwistWithCovariance,
@@ -53,6 +56,43 @@ fn odometry_message(header: Header, frame: &str, pose: &Isometry, matched: &Matc
             covariance: UNKNOWN,
         },
     }
+}
+
+/// The markers of the loop closures `lines`: a green line each, 0.3 m wide, in `world`.
+fn closure_markers(world: &str, stamp: Time, lines: &[[[f64; 3]; 2]]) -> MarkerArray {
+    let point = |p: &[f64; 3]| ros2::Point {
+        x: p[0],
+        y: p[1],
+        z: p[2],
+    };
+    let markers = lines
+        .iter()
+        .enumerate()
+        .map(|(k, [a, b])| Marker {
+            header: Header {
+                stamp,
+                frame_id: world.to_string(),
+            },
+            ns: "loop_closures".into(),
+            id: k as i32,
+            kind: LINE_LIST,
+            pose: (&Isometry::identity()).into(),
+            scale: ros2::Vector3 {
+                x: 0.3,
+                y: 0.0,
+                z: 0.0,
+            },
+            color: ColorRGBA {
+                r: 0.1,
+                g: 0.9,
+                b: 0.2,
+                a: 1.0,
+            },
+            points: vec![point(a), point(b)],
+            ..Marker::default()
+        })
+        .collect();
+    MarkerArray { markers }
 }
 
 /// When a scan was: its index among the clouds, log time and stamp.
@@ -131,14 +171,16 @@ impl<'p> Outputs<'p> {
         self.tf_topic = names::SCANMAP_TF_TOPIC;
     }
 
-    /// Writes the Odometry message of a scan posed by scan matching, and its `world → frame`
-    /// transform.
+    /// Writes the Odometry message of a scan posed by scan matching in `world`, and its
+    /// `world → frame` transform; with `map` (the corrected frame above `world` and
+    /// `map_from_world`), the transforms are `map → world → frame`.
     pub fn odometry(
         &mut self,
         at: &ScanTime,
         world: &str,
         frame: &str,
         matched: &Matched,
+        map: Option<(&str, Isometry)>,
     ) -> Result<()> {
         let (odometry, tf) = match self.channels.odometry {
             Some(ids) => ids,
@@ -151,22 +193,63 @@ impl<'p> Outputs<'p> {
                 ids
             }
         };
-        let header = Header {
+        let header = |frame_id: &str| Header {
             stamp: at.stamp,
-            frame_id: world.to_string(),
+            frame_id: frame_id.to_string(),
         };
         let pose = &matched.estimate.pose;
-        let message = odometry_message(header.clone(), frame, pose, matched);
+        let message = odometry_message(header(world), frame, pose, matched);
         self.log.write_message(odometry, at.log_time, &message)?;
-        let transform = TFMessage {
-            transforms: vec![TransformStamped {
-                header,
-                child_frame_id: frame.to_string(),
-                transform: pose.into(),
-            }],
-        };
+        let mut transforms = Vec::with_capacity(2);
+        if let Some((map, map_from_odom)) = map {
+            transforms.push(TransformStamped {
+                header: header(map),
+                child_frame_id: world.to_string(),
+                transform: (&map_from_odom).into(),
+            });
+        }
+        transforms.push(TransformStamped {
+            header: header(world),
+            child_frame_id: frame.to_string(),
+            transform: pose.into(),
+        });
+        let transform = TFMessage { transforms };
         self.log.write_message(tf, at.log_time, &transform)?;
         self.added += 2;
+        Ok(())
+    }
+
+    /// Writes the accepted loop closures on `/scanmap/loop_closures`, a line each between the
+    /// two places, in `world`, at the time of scan `at`.
+    pub fn loop_closures(
+        &mut self,
+        at: &ScanTime,
+        world: &str,
+        lines: &[[[f64; 3]; 2]],
+    ) -> Result<()> {
+        if let Some(observer) = self.observer.as_deref_mut() {
+            observer.loop_closures(at.stamp.to_nanos(), lines)?;
+        }
+        let markers = closure_markers(world, at.stamp, lines);
+        let data = match self.log.profile() {
+            Profile::Ros2 => {
+                let id = self
+                    .log
+                    .add_channel::<MarkerArray>(names::LOOP_CLOSURES_TOPIC)?;
+                (id, self.log.profile().encode(&markers)?)
+            }
+            Profile::Ros1 => {
+                let ros1 = Ros1MarkerArray {
+                    markers: markers.markers.iter().map(Ros1Marker::from).collect(),
+                };
+                let id = self
+                    .log
+                    .add_channel::<Ros1MarkerArray>(names::LOOP_CLOSURES_TOPIC)?;
+                (id, self.log.profile().encode(&ros1)?)
+            }
+        };
+        self.log.write(data.0, at.log_time, &data.1)?;
+        self.added += 1;
         Ok(())
     }
 

@@ -3,11 +3,11 @@
 //! written.
 
 use std::collections::VecDeque;
-use std::io::{BufWriter, Write};
+use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{Receiver, sync_channel};
-use std::time::Instant;
 
+use super::fixed_poses::{FirstPass, FirstPose, FixedPoses};
 use super::odometry_poses::Matched;
 use super::outputs::{Outputs, ScanTime};
 use super::passthrough::Passthrough;
@@ -16,7 +16,9 @@ use super::poses::{PoseMode, PoseSource, Posed};
 use super::prepare::{Buffers, Encoding, IN_FLIGHT, Pending, Prepared, ToVoxels, prepare};
 use super::tf_poses::Waiting;
 use super::voxel_worker::{VoxelParams, VoxelWorker};
-use super::{Event, Observer, OdometrySummary, ProcessParams, ProcessSummary};
+
+mod finish;
+use super::{Event, Observer, ProcessParams, ProcessSummary};
 use crate::error::{Error, Result};
 use crate::grid::mapper::Mapper;
 use crate::input;
@@ -38,7 +40,34 @@ struct InFlight {
     fixed: Option<(String, Vec<(String, Isometry)>)>,
     /// The cloud's frame and, when scan matching posed it, what its Odometry message needs.
     matched: Option<(String, Matched)>,
+    /// `map_from_odom`, when the world frame is a corrected `map` above `odom`.
+    map_from_odom: Option<Isometry>,
     prepared: Receiver<Prepared>,
+}
+
+/// Which pass over the log a run is.
+pub(super) enum Pass {
+    /// The only one: poses from TF, or odometry without loop closure.
+    Only,
+    /// The first of two: every pose is kept for a second pass. With `writing`, the outputs
+    /// are written too, until a loop is closed: a drive that never comes back is then done
+    /// in one pass.
+    First {
+        /// Whether the outputs are written.
+        writing: bool,
+    },
+    /// The second: the first pass's poses, corrected, and the lines of the closures to draw.
+    Second(Box<FixedPoses>, Vec<[[f64; 3]; 2]>),
+}
+
+/// How a run ended: its summary if it wrote the outputs, and what the first pass of two
+/// found.
+pub(super) struct Finished {
+    pub summary: Option<ProcessSummary>,
+    pub first: Option<FirstPass>,
+    pub loops: Option<crate::loops::LoopCloser>,
+    /// The warnings of a run that did not write (a written one has them in its summary).
+    pub warnings: Vec<String>,
 }
 
 /// How the clouds fared.
@@ -72,6 +101,12 @@ pub(super) struct Run<'p> {
     last_scan: Option<ScanTime>,
     /// `--trajectory-out`, written a scan at a time and put in place after the log.
     trajectory_out: Option<(AtomicFile, BufWriter<Writeback>)>,
+    /// Whether the outputs are being written (not in a first pass that closed a loop).
+    writing: bool,
+    /// In a first pass, every cloud's pose so far by index.
+    first: Option<FirstPass>,
+    /// In a second pass, the closures to draw.
+    closure_lines: Vec<[[f64; 3]; 2]>,
 }
 
 impl<'p> Run<'p> {
@@ -84,6 +119,7 @@ impl<'p> Run<'p> {
         cloud_topic: String,
         observer: Option<&'p mut dyn Observer>,
         events: &mut dyn FnMut(Event),
+        pass: Pass,
     ) -> Result<Self> {
         let input = reader.path().to_path_buf();
         let pictures = params
@@ -122,13 +158,32 @@ impl<'p> Run<'p> {
             cloud_topic,
             passthrough,
             out,
-            poses: PoseSource::new(
-                params.poses,
-                params.tf.clone(),
-                params.world_frame.clone(),
-                params.tf_wait_ns,
-                params.odometry.clone(),
-            ),
+            writing: !matches!(pass, Pass::First { writing: false }),
+            first: matches!(pass, Pass::First { .. }).then(|| FirstPass {
+                poses: Vec::new(),
+                world: String::new(),
+                odom_frame: None,
+                mode: params.poses,
+                fixed_below: Vec::new(),
+                odometry_counts: None,
+            }),
+            closure_lines: match &pass {
+                Pass::Second(_, lines) => lines.clone(),
+                _ => Vec::new(),
+            },
+            poses: match pass {
+                Pass::Second(fixed, _) => PoseSource::Fixed(fixed),
+                Pass::Only | Pass::First { .. } => PoseSource::new(
+                    params.poses,
+                    params.tf.clone(),
+                    params.world_frame.clone(),
+                    params.tf_wait_ns,
+                    params.odometry.clone(),
+                    matches!(pass, Pass::First { .. })
+                        .then(|| params.loops.clone())
+                        .flatten(),
+                ),
+            },
             pending: VecDeque::new(),
             in_flight: VecDeque::new(),
             buffers: Buffers::default(),
@@ -154,7 +209,9 @@ impl<'p> Run<'p> {
         crate::interrupt::check()?;
         let message = match event {
             LogEvent::Chunk(chunk) => {
-                self.passthrough.chunk(&mut self.out.log, chunk)?;
+                if self.writing {
+                    self.passthrough.chunk(&mut self.out.log, chunk)?;
+                }
                 return Ok(self.handled());
             }
             LogEvent::Damaged(fault) => {
@@ -163,11 +220,18 @@ impl<'p> Run<'p> {
             }
             LogEvent::Message(message) => message,
         };
-        self.passthrough.message(&mut self.out.log, &message)?;
+        if self.writing {
+            self.passthrough.message(&mut self.out.log, &message)?;
+        }
         self.last_log_time = self.last_log_time.max(message.log_time);
         self.ingest(&message, events)?;
         self.drain(false, events)?;
         Ok(self.handled())
+    }
+
+    /// The cloud topic.
+    pub fn cloud_topic(&self) -> &str {
+        &self.cloud_topic
     }
 
     /// Clouds mapped or skipped.
@@ -223,6 +287,7 @@ impl<'p> Run<'p> {
             }),
             Err(fault) => {
                 self.counts.malformed += 1;
+                self.remember(self.counts.clouds - 1, None);
                 let at = format!("{topic} at log time {}", message.log_time);
                 self.fault(format!("{at}: skipped: {fault}"), events)?;
             }
@@ -263,12 +328,15 @@ impl<'p> Run<'p> {
             self.warn(warning, events);
         }
         let stamp_ns = cloud.stamp.to_nanos();
-        let (world_from_sensor, matched) = match self.poses.pose(&world, &mut cloud) {
+        let (world_from_sensor, matched, map_from_odom) = match self.poses.pose(&world, &mut cloud)
+        {
             Ok(Posed {
                 world_from_sensor,
                 matched,
-            }) => (world_from_sensor, matched),
+                map_from_odom,
+            }) => (world_from_sensor, matched, map_from_odom),
             Err(e) => {
+                self.remember(cloud.index, Some(Err(e.to_string())));
                 self.counts.unposed += 1;
                 let message = format!(
                     "{} at log time {}: skipped: no pose for frame {:?} at {:.6} s: {e}",
@@ -283,14 +351,38 @@ impl<'p> Run<'p> {
         if let Some(warning) = matched.as_ref().and_then(|m| m.warning.clone()) {
             self.warn(format!("{}: {warning}", self.cloud_topic), events);
         }
+        let first_scan = self.counts.scans + self.in_flight.len() == 0;
+        if let Some(first) = &mut self.first {
+            if first_scan && first.poses.iter().flatten().all(|p| p.is_err()) {
+                first.fixed_below = self.poses.fixed_below(&cloud.frame);
+            }
+        }
+        let posed = FirstPose {
+            world_from_sensor,
+            matched: matched.clone(),
+        };
+        self.remember(cloud.index, Some(Ok(posed)));
+        if self.writing && self.poses.closed_loop() && self.first.is_some() {
+            // The outputs so far are from poses the closure will change: the first pass goes
+            // on posing only, and a second maps with the corrected poses.
+            self.writing = false;
+            self.in_flight.clear();
+            events(Event::Note(
+                "a loop closed: the scans are mapped again with the corrected poses after \
+                 this pass",
+            ));
+        }
+        if !self.writing {
+            self.counts.scans += 1;
+            return Ok(());
+        }
         let at = ScanTime {
             index: cloud.index,
             log_time: cloud.log_time,
             stamp: cloud.stamp,
         };
         let matched = matched.map(|m| (cloud.frame.clone(), m));
-        let first = self.counts.scans + self.in_flight.len() == 0;
-        let fixed = (first && self.out.observer.is_some())
+        let fixed = (first_scan && self.out.observer.is_some())
             .then(|| (cloud.frame.clone(), self.poses.fixed_below(&cloud.frame)));
         let (sender, prepared) = sync_channel(1);
         let (mapper, frame) = (self.params.mapper.clone(), world.clone());
@@ -314,6 +406,7 @@ impl<'p> Run<'p> {
             world_from_sensor,
             fixed,
             matched,
+            map_from_odom,
             prepared,
         });
         while self.in_flight.len() > IN_FLIGHT {
@@ -362,7 +455,16 @@ impl<'p> Run<'p> {
         self.out
             .scan(&scan.at, &scan.world, registered, crc, grids)?;
         if let Some((frame, matched)) = &scan.matched {
-            self.out.odometry(&scan.at, &scan.world, frame, matched)?;
+            // With loop closure of odometry's own frame: the odometry in `odom`, below `map`.
+            match (self.poses.odom_frame(), scan.map_from_odom) {
+                (Some(odom), Some(map_from_odom)) => {
+                    let map = Some((scan.world.as_str(), map_from_odom));
+                    self.out.odometry(&scan.at, odom, frame, matched, map)?
+                }
+                _ => self
+                    .out
+                    .odometry(&scan.at, &scan.world, frame, matched, None)?,
+            }
         }
         for spent in self.out.log.take_returned() {
             self.buffers.recycle(spent);
@@ -393,95 +495,6 @@ impl<'p> Run<'p> {
             path: self.input.clone(),
             message: "the voxel map's thread stopped".into(),
         }
-    }
-
-    /// Maps every cloud still waiting, finishes every scan, publishes the last map, the rest
-    /// of the voxel cloud and the final pictures, and finishes the log.
-    pub fn finish(
-        mut self,
-        output: &Path,
-        started: Instant,
-        events: &mut dyn FnMut(Event),
-    ) -> Result<ProcessSummary> {
-        self.drain(true, events)?;
-        // The voxel thread gathers the rest of its cloud, asked for once every scan is on its
-        // way, while this thread finishes the scans in flight.
-        let dispatched = self.counts.scans + self.in_flight.len();
-        if dispatched > 0 {
-            self.voxels
-                .request_points(dispatched)
-                .map_err(|_| self.voxels_stopped())?;
-        }
-        while !self.in_flight.is_empty() {
-            self.finish_scan()?;
-        }
-        let world = self.poses.world_name().to_string();
-        if let Some(at) = self.last_scan.take() {
-            if self.map_published_at != self.counts.scans {
-                self.publish_map(&at, &world)?;
-            }
-            let rest = self.voxels.points().map_err(|_| self.voxels_stopped())?;
-            self.out.map_points(&at, &world, &rest)?;
-            self.out.final_pictures(self.mapper.map())?;
-        }
-        let c = &self.counts;
-        if c.scans == 0 {
-            return Err(Error::Log {
-                path: self.input.clone(),
-                message: if c.clouds == 0 {
-                    format!("no messages on {}", self.cloud_topic)
-                } else {
-                    let hint = if c.unposed == c.clouds && self.params.poses == PoseMode::Tf {
-                        " (--poses odometry, or auto, the default, poses the scans without TF)"
-                    } else {
-                        ""
-                    };
-                    format!(
-                        "every cloud on {} failed ({} malformed, {} without a pose); nothing \
-                         written{hint}",
-                        self.cloud_topic, c.malformed, c.unposed
-                    )
-                },
-            });
-        }
-        let added = self.out.added;
-        let (output_bytes, pictures, png_dir) = self.out.finish()?;
-        if let Some((file, mut writer)) = self.trajectory_out {
-            writer.flush().map_err(|e| Error::io(file.path(), e))?;
-            drop(writer);
-            file.commit()?;
-        }
-        let seconds = started.elapsed().as_secs_f64();
-        Ok(ProcessSummary {
-            input: self.input,
-            output: output.into(),
-            cloud_topic: self.cloud_topic,
-            world_frame: world,
-            poses: self.poses.mode(),
-            odometry: self
-                .poses
-                .odometry_counts()
-                .map(|(predicted, degenerate, secs)| OdometrySummary {
-                    predicted,
-                    degenerate,
-                    seconds: secs,
-                    scans_per_s: c.scans as f64 / secs.max(1e-9),
-                }),
-            method: self.params.mapper.method,
-            clouds: c.clouds,
-            scans: c.scans,
-            malformed: c.malformed,
-            unposed: c.unposed,
-            points: c.points,
-            copied: self.passthrough.copied,
-            added,
-            output_bytes,
-            png_dir,
-            pictures,
-            seconds,
-            scans_per_s: c.scans as f64 / seconds.max(1e-9),
-            warnings: self.warnings,
-        })
     }
 }
 

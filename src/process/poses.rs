@@ -2,9 +2,11 @@
 //! by scan matching; `auto` picks TF or scan matching at the first cloud. A source says when a
 //! waiting cloud can be posed, poses it, and decides the world frame at the first cloud.
 
+use super::fixed_poses::FixedPoses;
 use super::odometry_poses::{Matched, OdometryPoses};
 use super::prepare::Pending;
 use super::tf_poses::{TfPoses, Waiting};
+use crate::loops::{LoopCloser, LoopParams};
 use crate::math::Isometry;
 use crate::mcap_io::InputMessage;
 use crate::odometry::OdometryParams;
@@ -30,6 +32,8 @@ pub enum PoseMode {
 pub(super) struct Posed {
     pub world_from_sensor: Isometry,
     pub matched: Option<Matched>,
+    /// `map_from_odom`, when the world frame is a corrected `map` above odometry's `odom`.
+    pub map_from_odom: Option<Isometry>,
 }
 
 /// Why a cloud got no pose.
@@ -38,6 +42,8 @@ pub(super) enum Unposed {
     Tf(crate::tf::LookupError),
     /// Scan matching skipped it.
     Odometry(crate::odometry::Skipped),
+    /// The first pass had no pose for it, for this reason.
+    Again(String),
 }
 
 impl std::fmt::Display for Unposed {
@@ -45,6 +51,7 @@ impl std::fmt::Display for Unposed {
         match self {
             Unposed::Tf(e) => e.fmt(f),
             Unposed::Odometry(e) => e.fmt(f),
+            Unposed::Again(e) => e.fmt(f),
         }
     }
 }
@@ -56,30 +63,39 @@ pub(super) enum PoseSource {
     /// Scan matching (with TF's guesses, for tf-init).
     Odometry(Box<OdometryPoses>),
     /// TF until the first cloud is ready, then [`PoseSource::Tf`] or [`PoseSource::Odometry`].
-    Auto(TfPoses, OdometryParams, Option<String>),
+    Auto(
+        TfPoses,
+        Box<(OdometryParams, Option<LoopParams>)>,
+        Option<String>,
+    ),
+    /// What a first pass found, corrected.
+    Fixed(Box<FixedPoses>),
 }
 
 impl PoseSource {
-    /// The source of `mode`, in `asked` (the world frame), with TF of `tf` waiting `wait_ns`.
+    /// The source of `mode`, in `asked` (the world frame), with TF of `tf` waiting `wait_ns`;
+    /// scan matching closes loops with `loops`.
     pub fn new(
         mode: PoseMode,
         tf: TfParams,
         asked: Option<String>,
         wait_ns: u64,
         odometry: OdometryParams,
+        loops: Option<LoopParams>,
     ) -> Self {
         let tf_poses = || TfPoses::new(tf.clone(), asked.clone(), wait_ns);
         match mode {
             PoseMode::Tf => PoseSource::Tf(tf_poses()),
             PoseMode::Odometry => {
-                PoseSource::Odometry(Box::new(OdometryPoses::new(odometry, asked, None)))
+                PoseSource::Odometry(Box::new(OdometryPoses::new(odometry, asked, None, loops)))
             }
             PoseMode::TfInit => PoseSource::Odometry(Box::new(OdometryPoses::new(
                 odometry,
                 None,
                 Some(tf_poses()),
+                loops,
             ))),
-            PoseMode::Auto => PoseSource::Auto(tf_poses(), odometry, asked),
+            PoseMode::Auto => PoseSource::Auto(tf_poses(), Box::new((odometry, loops)), asked),
         }
     }
 
@@ -87,6 +103,32 @@ impl PoseSource {
         match self {
             PoseSource::Tf(s) | PoseSource::Auto(s, ..) => Some(s),
             PoseSource::Odometry(o) => o.tf.as_ref(),
+            PoseSource::Fixed(_) => None,
+        }
+    }
+
+    /// Whether loop closure has accepted a revisit so far.
+    pub fn closed_loop(&self) -> bool {
+        match self {
+            PoseSource::Odometry(o) => o.loops.as_ref().is_some_and(LoopCloser::closed),
+            _ => false,
+        }
+    }
+
+    /// The loop closer, once the run is over.
+    pub fn take_loops(&mut self) -> Option<LoopCloser> {
+        match self {
+            PoseSource::Odometry(o) => o.loops.take(),
+            _ => None,
+        }
+    }
+
+    /// The odometry frame below the world frame, when loop closure corrects odometry's own.
+    pub fn odom_frame(&self) -> Option<&str> {
+        match self {
+            PoseSource::Odometry(o) => o.odom_frame.as_deref(),
+            PoseSource::Fixed(f) => f.first.odom_frame.as_deref(),
+            _ => None,
         }
     }
 
@@ -96,6 +138,7 @@ impl PoseSource {
         match self {
             PoseSource::Tf(s) | PoseSource::Auto(s, ..) => s.take(message),
             PoseSource::Odometry(o) => o.tf.as_mut().and_then(|s| s.take(message)),
+            PoseSource::Fixed(_) => None,
         }
     }
 
@@ -112,19 +155,21 @@ impl PoseSource {
             return None;
         };
         let connected = tf.connects(frame, stamp_ns);
-        let PoseSource::Auto(tf, odometry, asked) = std::mem::replace(
+        let PoseSource::Auto(tf, matching, asked) = std::mem::replace(
             self,
             PoseSource::Tf(TfPoses::new(TfParams::default(), None, 0)),
         ) else {
             unreachable!("matched above");
         };
+        let (odometry, loops) = *matching;
         if connected {
             *self = PoseSource::Tf(tf);
             Some(format!(
                 "poses from TF: it connects frame {frame:?} to a world frame"
             ))
         } else {
-            *self = PoseSource::Odometry(Box::new(OdometryPoses::new(odometry, asked, None)));
+            *self =
+                PoseSource::Odometry(Box::new(OdometryPoses::new(odometry, asked, None, loops)));
             Some(format!(
                 "poses from scan matching: no TF connects frame {frame:?} to a world frame"
             ))
@@ -144,6 +189,7 @@ impl PoseSource {
                 }
                 None => (o.world.clone(), None),
             },
+            PoseSource::Fixed(f) => (f.first.world.clone(), None),
         }
     }
 
@@ -152,6 +198,7 @@ impl PoseSource {
         match self {
             PoseSource::Tf(s) | PoseSource::Auto(s, ..) => s.world_name(),
             PoseSource::Odometry(o) => &o.world,
+            PoseSource::Fixed(f) => &f.first.world,
         }
     }
 
@@ -163,13 +210,23 @@ impl PoseSource {
                 .map(|world_from_sensor| Posed {
                     world_from_sensor,
                     matched: None,
+                    map_from_odom: None,
                 })
                 .map_err(Unposed::Tf),
             PoseSource::Odometry(o) => {
                 let matched = o.pose(cloud).map_err(Unposed::Odometry)?;
                 Ok(Posed {
                     world_from_sensor: matched.estimate.pose,
+                    map_from_odom: o.odom_frame.as_ref().map(|_| Isometry::identity()),
                     matched: Some(matched),
+                })
+            }
+            PoseSource::Fixed(f) => {
+                let fixed = f.pose(cloud).map_err(Unposed::Again)?;
+                Ok(Posed {
+                    world_from_sensor: fixed.world_from_sensor,
+                    matched: fixed.matched,
+                    map_from_odom: fixed.map_from_odom,
                 })
             }
         }
@@ -181,12 +238,16 @@ impl PoseSource {
         match self {
             PoseSource::Tf(_) => false,
             PoseSource::Odometry(o) => o.deskews(),
-            PoseSource::Auto(_, odometry, _) => odometry.deskew,
+            PoseSource::Auto(_, matching, _) => matching.0.deskew,
+            PoseSource::Fixed(f) => f.wants_point_times(),
         }
     }
 
     /// The frames fixed below `frame`, as `(child, frame_from_child)`.
     pub fn fixed_below(&self, frame: &str) -> Vec<(String, Isometry)> {
+        if let PoseSource::Fixed(f) = self {
+            return f.first.fixed_below.clone();
+        }
         self.tf()
             .map_or_else(Vec::new, |s| s.tf.static_children(frame))
     }
@@ -198,6 +259,7 @@ impl PoseSource {
             PoseSource::Odometry(o) if o.tf.is_some() => PoseMode::TfInit,
             PoseSource::Odometry(_) => PoseMode::Odometry,
             PoseSource::Auto(..) => PoseMode::Auto,
+            PoseSource::Fixed(f) => f.first.mode,
         }
     }
 
@@ -206,6 +268,7 @@ impl PoseSource {
     pub fn odometry_counts(&self) -> Option<(usize, usize, f64)> {
         match self {
             PoseSource::Odometry(o) => Some((o.predicted, o.degenerate, o.seconds)),
+            PoseSource::Fixed(f) => f.first.odometry_counts,
             _ => None,
         }
     }

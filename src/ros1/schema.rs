@@ -73,6 +73,18 @@ const MSG_TEXTS: &[(&str, &str)] = &[
         "tf2_msgs/TFMessage",
         include_str!("msg/tf2_msgs/TFMessage.msg"),
     ),
+    (
+        "std_msgs/ColorRGBA",
+        include_str!("msg/std_msgs/ColorRGBA.msg"),
+    ),
+    (
+        "visualization_msgs/Marker",
+        include_str!("msg/visualization_msgs/Marker.msg"),
+    ),
+    (
+        "visualization_msgs/MarkerArray",
+        include_str!("msg/visualization_msgs/MarkerArray.msg"),
+    ),
 ];
 
 const PRIMITIVES: &[&str] = &[
@@ -230,6 +242,15 @@ mod tests {
                 "d3812c3cbc69362b77dc0b19b345f8f5",
             ),
             ("std_msgs/Header", "2176decaecbce78abc3b96ef049fabed"),
+            ("std_msgs/ColorRGBA", "a29a96539573343b1310c73607334b00"),
+            (
+                "visualization_msgs/Marker",
+                "4048c9de2a16f4ae8e0538085ebf1b97",
+            ),
+            (
+                "visualization_msgs/MarkerArray",
+                "d155b9ce5188fbaf89745847fd5882d7",
+            ),
         ] {
             assert_eq!(md5sum(name).as_deref(), Some(sum), "{name}");
         }

@@ -2,6 +2,7 @@
 
 pub mod cdr;
 mod convert;
+pub mod markers;
 pub mod msgs;
 pub mod schema;
 

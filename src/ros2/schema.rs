@@ -94,6 +94,34 @@ const MSG_TEXTS: &[(&str, &str)] = &[
         "tf2_msgs/TFMessage",
         include_str!("msg/tf2_msgs/msg/TFMessage.msg"),
     ),
+    (
+        "builtin_interfaces/Duration",
+        include_str!("msg/builtin_interfaces/msg/Duration.msg"),
+    ),
+    (
+        "sensor_msgs/CompressedImage",
+        include_str!("msg/sensor_msgs/msg/CompressedImage.msg"),
+    ),
+    (
+        "std_msgs/ColorRGBA",
+        include_str!("msg/std_msgs/msg/ColorRGBA.msg"),
+    ),
+    (
+        "visualization_msgs/Marker",
+        include_str!("msg/visualization_msgs/msg/Marker.msg"),
+    ),
+    (
+        "visualization_msgs/MarkerArray",
+        include_str!("msg/visualization_msgs/msg/MarkerArray.msg"),
+    ),
+    (
+        "visualization_msgs/MeshFile",
+        include_str!("msg/visualization_msgs/msg/MeshFile.msg"),
+    ),
+    (
+        "visualization_msgs/UVCoordinate",
+        include_str!("msg/visualization_msgs/msg/UVCoordinate.msg"),
+    ),
 ];
 
 const PRIMITIVES: &[&str] = &[

@@ -11,10 +11,12 @@
 //! OUT/truth/scene.json      the objects (ground is z = 0)
 //! OUT/truth/world_from_lidar.txt   the true LiDAR pose per frame, 3×4 row-major
 //! OUT/truth/NNNNNN.bin      per return: float32 world x, y, z and uint32 object id (0 = ground)
+//! OUT/truth/revisits.txt    per scan that revisits an earlier place: `i j metres` (0-based)
 //! OUT/point_times/NNNNNN.bin  with motion distortion: float32 seconds after the scan's stamp
 //! ```
 
 mod lidar;
+pub mod route;
 pub mod scene;
 
 use std::fmt::Write as _;
@@ -25,6 +27,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 pub use lidar::{LidarParams, SimulatedScan, simulate, simulate_moving};
+pub use route::Route;
 pub use scene::{Kind, Object, Scene, Shape};
 
 use crate::error::{Error, Result};
@@ -55,6 +58,8 @@ pub struct SynthParams {
     /// from the pose of its moment, and `point_times/` holds each point's time. Off: every
     /// sweep is a snapshot at its stamp (KITTI odometry's scans are compensated that way).
     pub motion_distortion: bool,
+    /// The route driven. Default the curving street.
+    pub route: Route,
 }
 
 impl Default for SynthParams {
@@ -68,6 +73,7 @@ impl Default for SynthParams {
             sensor_height: 1.73,
             turn_rate_deg_s: 0.0,
             motion_distortion: false,
+            route: Route::Street,
         }
     }
 }
@@ -96,19 +102,11 @@ pub fn calibration() -> Isometry {
     )
 }
 
-/// The LiDAR's true pose `distance` metres down the road: level, on the centre line.
-pub fn pose_at(distance: f64, sensor_height: f64) -> Isometry {
-    let (y, heading) = scene::road_centre(distance);
-    Isometry::from_parts(
-        Translation3::new(distance, y, sensor_height),
-        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), heading),
-    )
-}
-
 /// The LiDAR's true pose `frames` frames into the drive of `params` (a fraction for a moment
 /// within a sweep): down the road at the set speed, turned by the turn rate.
 pub fn pose_at_frame(params: &SynthParams, frames: f64) -> Isometry {
-    let on_road = pose_at(params.speed / params.rate_hz * frames, params.sensor_height);
+    let distance = params.speed / params.rate_hz * frames;
+    let on_road = params.route.pose_at(distance, params.sensor_height);
     let turn = (params.turn_rate_deg_s * frames / params.rate_hz).to_radians();
     on_road * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), turn)
 }
@@ -119,7 +117,21 @@ pub fn world(params: &SynthParams) -> SynthWorld {
     let step = params.speed / params.rate_hz;
     let length = step * params.scans.saturating_sub(1) as f64;
     let margin = params.lidar.max_range + 20.0;
-    let scene = scene::street(&mut rng, -margin, length + margin);
+    let scene = match params.route {
+        Route::Street => scene::street(&mut rng, -margin, length + margin),
+        Route::Loop => {
+            let lap = Route::Loop.lap_length().expect("a loop has a lap");
+            scene::along(&mut rng, Route::Loop, 0.0, lap, true)
+        }
+        Route::Aliased => {
+            let period = route::ALIAS_PERIOD;
+            scene::along(&mut rng, Route::Aliased, 0.0, period, true).repeated(
+                period,
+                -margin,
+                length + margin,
+            )
+        }
+    };
     let world_from_lidar = (0..params.scans)
         .map(|i| pose_at_frame(params, i as f64))
         .collect();
@@ -139,6 +151,31 @@ pub fn world(params: &SynthParams) -> SynthWorld {
         cam0_from_lidar: calibration(),
         times,
     }
+}
+
+/// Which scans revisit an earlier place, from the true poses: for each scan, the earlier
+/// scan nearest to it among those at least `apart` metres back along the path, if it is
+/// within `within` metres. As `(i, j, metres)`.
+pub fn revisits(
+    poses: &[Isometry],
+    step: f64,
+    apart: f64,
+    within: f64,
+) -> Vec<(usize, usize, f64)> {
+    let back = (apart / step.max(1e-9)).ceil() as usize;
+    let mut found = Vec::new();
+    for (i, pose) in poses.iter().enumerate() {
+        let here = pose.translation.vector;
+        let nearest = poses[..i.saturating_sub(back)]
+            .iter()
+            .enumerate()
+            .map(|(j, p)| (j, (p.translation.vector - here).norm()))
+            .min_by(|a, b| a.1.total_cmp(&b.1));
+        if let Some((j, d)) = nearest.filter(|(_, d)| *d <= within) {
+            found.push((i, j, d));
+        }
+    }
+    found
 }
 
 /// What [`write_sequence`] wrote.
@@ -214,6 +251,12 @@ pub fn write_sequence(
     }
     write_file(&dir.join("poses.txt"), poses.as_bytes())?;
     write_file(&truth.join("world_from_lidar.txt"), truth_poses.as_bytes())?;
+    let step = params.speed / params.rate_hz;
+    let revisited: String = revisits(&world.world_from_lidar, step, 100.0, 1.0)
+        .iter()
+        .map(|(i, j, d)| format!("{i} {j} {d:.3}\n"))
+        .collect();
+    write_file(&truth.join("revisits.txt"), revisited.as_bytes())?;
     let scene_json = serde_json::to_vec_pretty(&world.scene).expect("a scene serialises");
     write_file(&truth.join("scene.json"), &scene_json)?;
 

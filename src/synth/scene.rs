@@ -1,8 +1,9 @@
 //! A street scene of known geometry: a ground plane at z = 0, buildings and cars as yawed boxes
-//! standing on it, poles as vertical cylinders, laid along a gently curving road.
+//! standing on it, poles as vertical cylinders, laid along a route ([`Route`]).
 
 use rand::{Rng, RngExt};
 
+use super::route::Route;
 use crate::math::{Point3, Vector3};
 
 /// What an object is; decides its size and reflectance.
@@ -60,16 +61,6 @@ pub struct Object {
 pub struct Scene {
     /// Everything standing on the ground.
     pub objects: Vec<Object>,
-}
-
-/// The road's centre line: lateral offset `y` at distance `x`, and its heading.
-pub fn road_centre(x: f64) -> (f64, f64) {
-    const AMPLITUDE: f64 = 4.0;
-    const WAVELENGTH: f64 = 240.0;
-    let k = std::f64::consts::TAU / WAVELENGTH;
-    let y = AMPLITUDE * (k * x).sin();
-    let slope = AMPLITUDE * k * (k * x).cos();
-    (y, slope.atan())
 }
 
 impl Object {
@@ -168,69 +159,73 @@ fn slab_entry(o: &[f64; 3], d: &[f64; 3], lo: &[f64; 3], hi: &[f64; 3]) -> Optio
     (near <= far && near > 0.0).then_some(near)
 }
 
-/// Lays out a scene along the road from `x_min` to `x_max`.
+/// Lays out a scene along the curving street from `x_min` to `x_max`.
 pub fn street(rng: &mut impl Rng, x_min: f64, x_max: f64) -> Scene {
+    along(rng, Route::Street, x_min, x_max, false)
+}
+
+/// Lays out a scene along `route` from `s_min` to `s_max` metres: buildings 12 m or more from
+/// the centre line on both sides, cars along the kerbs, poles on the pavements. With `within`,
+/// nothing reaches past `s_max` (so that the scene can be repeated, or closes on itself), and
+/// no building stands on the inside of a bend.
+pub fn along(rng: &mut impl Rng, route: Route, s_min: f64, s_max: f64, within: bool) -> Scene {
     let mut objects = Vec::new();
     let mut add = |kind, shape| {
         let id = objects.len() as u32 + 1;
         objects.push(Object { id, kind, shape });
     };
+    let on_bend = |s: f64| route.at(s).curvature != 0.0;
     for side in [-1.0f64, 1.0] {
         // Buildings, 12 m or more from the centre line, with gaps between them.
-        let mut x = x_min;
-        while x < x_max {
+        let mut x = s_min;
+        while x < s_max {
             let length = rng.random_range(8.0..16.0);
             let depth = rng.random_range(6.0..10.0);
             let setback = rng.random_range(12.0..15.0);
-            let (centre_y, heading) = road_centre(x + length / 2.0);
-            let lateral = side * (setback + depth / 2.0);
-            add(
-                Kind::Building,
-                Shape::Box {
-                    center: [
-                        x + length / 2.0 - lateral * heading.sin(),
-                        centre_y + lateral * heading.cos(),
-                    ],
-                    half_extents: [length / 2.0, depth / 2.0],
-                    yaw: heading + rng.random_range(-0.08..0.08),
-                    height: rng.random_range(5.0..14.0),
-                },
-            );
+            let (center, heading) = route.beside(x + length / 2.0, side * (setback + depth / 2.0));
+            let (yaw, height) = (rng.random_range(-0.08..0.08), rng.random_range(5.0..14.0));
+            let inside_bend = side > 0.0 && (on_bend(x) || on_bend(x + length));
+            if !within || (x + length <= s_max && !inside_bend) {
+                add(
+                    Kind::Building,
+                    Shape::Box {
+                        center,
+                        half_extents: [length / 2.0, depth / 2.0],
+                        yaw: heading + yaw,
+                        height,
+                    },
+                );
+            }
             x += length + rng.random_range(3.0..10.0);
         }
         // Parked cars along the kerb.
-        let mut x = x_min;
-        while x < x_max {
+        let mut x = s_min;
+        while x < s_max {
             if rng.random_range(0.0..1.0) < 0.6 {
-                let (centre_y, heading) = road_centre(x);
-                let lateral = side * rng.random_range(4.2..4.8);
-                add(
-                    Kind::Car,
-                    Shape::Box {
-                        center: [
-                            x - lateral * heading.sin(),
-                            centre_y + lateral * heading.cos(),
-                        ],
-                        half_extents: [2.2, 0.9],
-                        yaw: heading + rng.random_range(-0.05..0.05),
-                        height: rng.random_range(1.4..1.6),
-                    },
-                );
+                let (center, heading) = route.beside(x, side * rng.random_range(4.2..4.8));
+                let (yaw, height) = (rng.random_range(-0.05..0.05), rng.random_range(1.4..1.6));
+                if !within || x + 2.2 <= s_max {
+                    add(
+                        Kind::Car,
+                        Shape::Box {
+                            center,
+                            half_extents: [2.2, 0.9],
+                            yaw: heading + yaw,
+                            height,
+                        },
+                    );
+                }
             }
             x += rng.random_range(7.0..14.0);
         }
         // Poles on the pavement.
-        let mut x = x_min + rng.random_range(0.0..20.0);
-        while x < x_max {
-            let (centre_y, heading) = road_centre(x);
-            let lateral = side * 7.0;
+        let mut x = s_min + rng.random_range(0.0..20.0);
+        while x < s_max {
+            let (center, _) = route.beside(x, side * 7.0);
             add(
                 Kind::Pole,
                 Shape::Cylinder {
-                    center: [
-                        x - lateral * heading.sin(),
-                        centre_y + lateral * heading.cos(),
-                    ],
+                    center,
                     radius: rng.random_range(0.12..0.2),
                     height: rng.random_range(5.0..8.0),
                 },
@@ -239,6 +234,29 @@ pub fn street(rng: &mut impl Rng, x_min: f64, x_max: f64) -> Scene {
         }
     }
     Scene { objects }
+}
+
+impl Scene {
+    /// The scene repeated every `period` metres along x, from `from` to `to`: copies of its
+    /// objects shifted by whole periods, numbered anew.
+    pub fn repeated(&self, period: f64, from: f64, to: f64) -> Scene {
+        let mut objects = Vec::new();
+        let first = (from / period).floor() as i64;
+        let last = (to / period).ceil() as i64;
+        for k in first..last {
+            for object in &self.objects {
+                let mut copy = object.clone();
+                copy.id = objects.len() as u32 + 1;
+                match &mut copy.shape {
+                    Shape::Box { center, .. } | Shape::Cylinder { center, .. } => {
+                        center[0] += k as f64 * period;
+                    }
+                }
+                objects.push(copy);
+            }
+        }
+        Scene { objects }
+    }
 }
 
 #[cfg(test)]

@@ -21,6 +21,8 @@ pub const TRAJECTORY_RECENT: &str = "world/trajectory/recent";
 /// The path scan matching estimated (`/scanmap/odometry`), when the log's TF gives another: in
 /// stretches like [`TRAJECTORY`], starting where TF's path starts.
 pub const ODOMETRY_PATH: &str = "world/odometry_path";
+/// The accepted loop closures, a line each between the two places (`/scanmap/loop_closures`).
+pub const LOOP_CLOSURES: &str = "world/loop_closures";
 /// Grids placed in the world, one entity per grid topic (`grid/scan`, `grid/window_5`, …).
 pub const GRIDS: &str = "world/grid";
 /// The voxel map cloud, one child entity per increment.
@@ -56,6 +58,8 @@ pub const POINT_RADIUS: f32 = 0.03;
 pub const MAP_POINT_RADIUS: f32 = 0.08;
 /// The path's colour (amber) and line radius, m.
 pub const TRAJECTORY_COLOR: [u8; 3] = [255, 176, 0];
+/// The loop closures' colour (green).
+pub const LOOP_CLOSURE_COLOR: [u8; 3] = [25, 230, 50];
 /// The odometry path's colour (cyan), beside TF's.
 pub const ODOMETRY_PATH_COLOR: [u8; 3] = [0, 200, 255];
 /// Radius of the path's line, m.

@@ -352,6 +352,30 @@ impl SceneLogger {
         )
     }
 
+    /// Logs the accepted loop closures (a line each between the two places) at the last scan
+    /// `index`: shown from then on, beside the path.
+    pub fn loop_closures(
+        &mut self,
+        index: usize,
+        stamp_ns: u64,
+        lines: &[[[f64; 3]; 2]],
+    ) -> Result<()> {
+        self.at(index, stamp_ns);
+        let strips = lines
+            .iter()
+            .map(|[a, b]| [a.map(|v| v as f32), b.map(|v| v as f32)]);
+        self.log(
+            LOOP_CLOSURES,
+            &rerun::LineStrips3D::new(strips)
+                .with_colors([rerun::Color::from_rgb(
+                    LOOP_CLOSURE_COLOR[0],
+                    LOOP_CLOSURE_COLOR[1],
+                    LOOP_CLOSURE_COLOR[2],
+                )])
+                .with_radii([0.15f32]),
+        )
+    }
+
     /// Completes the recording: the whole path, flushed, and an `.rrd` moved into place.
     /// Returns the file written, if any.
     pub fn finish(mut self) -> Result<Option<PathBuf>> {

@@ -44,4 +44,9 @@ impl crate::process::Observer for SceneLogger {
     fn map_points(&mut self, index: usize, stamp_ns: u64, points: &[Point]) -> Result<()> {
         SceneLogger::map_points(self, index, stamp_ns, points)
     }
+
+    fn loop_closures(&mut self, stamp_ns: u64, lines: &[[[f64; 3]; 2]]) -> Result<()> {
+        let last = self.scans.saturating_sub(1);
+        SceneLogger::loop_closures(self, last, stamp_ns, lines)
+    }
 }

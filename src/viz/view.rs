@@ -16,6 +16,8 @@ use crate::input;
 use crate::mcap_io::{InputMessage, LogEvent};
 use crate::names::{self, GridKind};
 use crate::register::register;
+use crate::ros1;
+use crate::ros2::markers::{MarkerArray, Ros1MarkerArray};
 use crate::ros2::{self, OccupancyGrid, Odometry, PointCloud2, RosMessage};
 use crate::source::Source;
 use crate::tf::{TfBuffer, TfParams};
@@ -225,8 +227,11 @@ pub fn view(
         {
             // Scan matching's path beside TF's, when they are two: from where TF has the
             // first scan it posed.
-            if odometry.header.frame_id != world {
-                let stamp = odometry.header.stamp.to_nanos();
+            // With loop closure, scanmap's odometry frame hangs below the world in TF: the
+            // path TF gives is the corrected one, and odometry's is not shown again.
+            let stamp = odometry.header.stamp.to_nanos();
+            let in_tf = tf.lookup(&world, &odometry.header.frame_id, stamp).is_ok();
+            if odometry.header.frame_id != world && !in_tf {
                 let odom_from_sensor = odometry.pose.pose.to_isometry();
                 let sensor = odometry.child_frame_id.trim_start_matches('/');
                 if world_from_odom.is_none() {
@@ -243,6 +248,14 @@ pub fn view(
             && let Some(points) = cloud_points(&message, &mut |m| note(m, &mut warnings))
         {
             logger.map_points(latest.0, latest.1, &points)?;
+        } else if topic == names::LOOP_CLOSURES_TOPIC {
+            match closure_lines(&message) {
+                Ok(lines) => logger.loop_closures(latest.0, latest.1, &lines)?,
+                Err(e) => note(
+                    format!("{topic} at log time {}: skipped: {e}", message.log_time),
+                    &mut warnings,
+                ),
+            }
         }
         Ok(())
     })?;
@@ -259,6 +272,25 @@ pub fn view(
         seconds: started.elapsed().as_secs_f64(),
         warnings,
     })
+}
+
+/// The lines of a `MarkerArray` of loop closures (each marker's points in pairs), ROS 2 or
+/// ROS 1.
+fn closure_lines(message: &InputMessage<'_>) -> Result<Vec<[[f64; 3]; 2]>> {
+    let name = MarkerArray::TYPE_NAME;
+    let points: Vec<Vec<ros2::Point>> =
+        if message.channel.message_encoding == ros1::MESSAGE_ENCODING {
+            let array: Ros1MarkerArray = input::decode(message, name)?;
+            array.markers.into_iter().map(|m| m.points).collect()
+        } else {
+            let array: MarkerArray = input::decode(message, name)?;
+            array.markers.into_iter().map(|m| m.points).collect()
+        };
+    let xyz = |p: &ros2::Point| [p.x, p.y, p.z];
+    Ok(points
+        .iter()
+        .flat_map(|points| points.chunks_exact(2).map(|ab| [xyz(&ab[0]), xyz(&ab[1])]))
+        .collect())
 }
 
 /// A cloud message's finite points, or a warning.
