@@ -79,29 +79,26 @@ fn process(log: &Path, name: &str, args: &[&str]) -> Processed {
     }
 }
 
-fn with_loops(drive: &Drive) -> &'static Processed {
-    static LAPS: OnceLock<Processed> = OnceLock::new();
-    static ALIASED: OnceLock<Processed> = OnceLock::new();
-    let cell = if std::ptr::eq(drive, laps()) {
-        &LAPS
-    } else {
-        &ALIASED
-    };
-    cell.get_or_init(|| {
-        let graph = drive.log.with_file_name("closed.g2o");
-        process(&drive.log, "closed", &["--pose-graph-out", s(&graph)])
+/// `drive` processed once for all tests: with loop closure (and its pose graph), or without.
+fn processed(drive: &'static Drive, closing: bool) -> &'static Processed {
+    static RUNS: [OnceLock<Processed>; 4] = [const { OnceLock::new() }; 4];
+    let k = 2 * usize::from(std::ptr::eq(drive, aliased())) + usize::from(closing);
+    RUNS[k].get_or_init(|| {
+        if closing {
+            let graph = drive.log.with_file_name("closed.g2o");
+            process(&drive.log, "closed", &["--pose-graph-out", s(&graph)])
+        } else {
+            process(&drive.log, "odometry", &["--no-loop-closure"])
+        }
     })
 }
 
-fn without_loops(drive: &Drive) -> &'static Processed {
-    static LAPS: OnceLock<Processed> = OnceLock::new();
-    static ALIASED: OnceLock<Processed> = OnceLock::new();
-    let cell = if std::ptr::eq(drive, laps()) {
-        &LAPS
-    } else {
-        &ALIASED
-    };
-    cell.get_or_init(|| process(&drive.log, "odometry", &["--no-loop-closure"]))
+fn with_loops(drive: &'static Drive) -> &'static Processed {
+    processed(drive, true)
+}
+
+fn without_loops(drive: &'static Drive) -> &'static Processed {
+    processed(drive, false)
 }
 
 /// Each closure's two scans, and how far apart they truly are.
@@ -260,13 +257,7 @@ fn view_draws_the_closures_beside_the_path() {
     let closed = with_loops(laps());
     let rrd = closed.out.with_extension("view.rrd");
     run_ok(&["view", s(&closed.out), "--save", s(&rrd), "-q"]);
-    let rerun = rerun_cli(&python);
-    let rows: Value = serde_json::from_str(&run_python(
-        &python,
-        "rrd_rows.py",
-        &[s(&rrd), rerun.to_str().unwrap()],
-    ))
-    .unwrap();
+    let rows = rrd_rows(&python, &rrd);
     assert_eq!(
         rows["rows"]["world/loop_closures LineStrips3D:strips"], 1,
         "{rows}"

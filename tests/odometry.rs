@@ -198,13 +198,7 @@ fn rerun_imports_the_odometry_tf_as_transforms() {
         &["mcap", "convert", s(&processed), "-o", s(&rrd)],
         "rerun mcap convert",
     );
-    let rerun = rerun_cli(&python);
-    let rows: Value = serde_json::from_str(&run_python(
-        &python,
-        "rrd_rows.py",
-        &[s(&rrd), rerun.to_str().unwrap()],
-    ))
-    .unwrap();
+    let rows = rrd_rows(&python, &rrd);
     let rows = &rows["rows"];
     // map → odom and odom → velodyne for each scan.
     for column in [
@@ -375,9 +369,7 @@ fn view_shows_the_odometry_path_beside_tf_and_not_twice_without_it() {
     let rows = |log: &Path, name: &str| -> Value {
         let rrd = dir.path().join(format!("{name}.rrd"));
         run_ok(&["view", s(log), "--save", s(&rrd), "-q"]);
-        let rerun = rerun_cli(&python);
-        let out = run_python(&python, "rrd_rows.py", &[s(&rrd), rerun.to_str().unwrap()]);
-        serde_json::from_str::<Value>(&out).unwrap()["rows"].clone()
+        rrd_rows(&python, &rrd)["rows"].clone()
     };
     // TF's path and scan matching's: 12 scans, stretches of 10 → two of each.
     let (_, log) = converted(dir.path(), "tf", (12, 32, 1000), &[]);

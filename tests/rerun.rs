@@ -52,8 +52,7 @@ fn drive() -> &'static Drive {
 /// its timelines and its blueprint (a 3D view, a 2D view and a text view in two containers).
 fn rows(rrd: &Path) -> Option<BTreeMap<String, u64>> {
     let python = python()?;
-    let out = run_python(&python, "rrd_rows.py", &[s(rrd), s(&rerun_cli(&python))]);
-    let json: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let json = rrd_rows(&python, rrd);
     let table = |key: &str| -> BTreeMap<String, u64> {
         json[key]
             .as_object()

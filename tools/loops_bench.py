@@ -17,14 +17,13 @@ true revisits (`truth/revisits.txt`), and the final map's occupied precision and
 """
 
 import json
+import math
 import shutil
 import statistics
 import subprocess
 import sys
 import time
 from pathlib import Path
-
-import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 CACHE = ROOT / "target" / "bench"
@@ -77,31 +76,35 @@ def slam_pipeline():
 
 
 def poses_of(path):
-    """Poses of a TUM (8 columns) or KITTI (12 columns) file as 4×4 matrices."""
-    rows = np.loadtxt(path)
-    out = np.tile(np.eye(4), (len(rows), 1, 1))
-    if rows.shape[1] == 12:
-        out[:, :3, :4] = rows.reshape(-1, 3, 4)
-        return out
-    x, y, z, w = rows[:, 4], rows[:, 5], rows[:, 6], rows[:, 7]
-    out[:, :3, 3] = rows[:, 1:4]
-    out[:, 0, :3] = np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], 1)
-    out[:, 1, :3] = np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], 1)
-    out[:, 2, :3] = np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], 1)
-    return out
+    """Poses of a TUM (8 columns) or KITTI (12 columns) file, as (rotation rows, translation)."""
+    poses = []
+    for line in Path(path).read_text().split("\n"):
+        v = [float(w) for w in line.split()]
+        if len(v) == 12:
+            poses.append(([v[0:3], v[4:7], v[8:11]], [v[3], v[7], v[11]]))
+        elif len(v) == 8:
+            x, y, z, w = v[4:8]
+            rotation = [[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]]
+            poses.append((rotation, v[1:4]))
+    return poses
+
+
+def relative(a, b):
+    """The translation of a⁻¹ · b: b's position in a's frame."""
+    d = [b[1][k] - a[1][k] for k in range(3)]
+    return [sum(a[0][r][k] * d[r] for r in range(3)) for k in range(3)]
 
 
 def revisit_error(seq, estimate):
     """The worst error of the true revisits' relative translations, metres."""
     truth = poses_of(seq / "truth" / "world_from_lidar.txt")
-    pairs = np.loadtxt(seq / "truth" / "revisits.txt", ndmin=2)
-    if len(pairs) == 0:
-        return None
-    worst = 0.0
-    for i, j, _ in pairs.astype(np.int64):
-        t = np.linalg.inv(truth[j]) @ truth[i]
-        e = np.linalg.inv(estimate[j]) @ estimate[i]
-        worst = max(worst, float(np.linalg.norm(t[:3, 3] - e[:3, 3])))
+    worst = None
+    for line in (seq / "truth" / "revisits.txt").read_text().splitlines():
+        i, j = (int(w) for w in line.split()[:2])
+        t, e = relative(truth[j], truth[i]), relative(estimate[j], estimate[i])
+        worst = max(worst or 0.0, math.dist(t, e))
     return worst
 
 
@@ -147,8 +150,7 @@ def run(ratio, peers, runs):
                     summary = json.loads(stdout)
         timed([BIN, "process", posed, "-o", out / "truth.mcap", "-q"])
         true_map = map_quality(out / "truth.mcap", seq, False)
-        apart = [float(np.linalg.norm(truth[c["scans"][0]][:3, 3] - truth[c["scans"][1]][:3, 3]))
-                 for c in summary["loop_closures"]]
+        apart = [math.dist(truth[c["scans"][0]][1], truth[c["scans"][1]][1]) for c in summary["loop_closures"]]
         for key, tum in (("scanmap process", out / "closed.tum"),
                          ("scanmap process --no-loop-closure", out / "odometry.tum")):
             quality = map_quality(out / ("closed.mcap" if tum.stem == "closed" else "odometry.mcap"), seq, True)

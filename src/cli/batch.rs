@@ -80,11 +80,14 @@ fn jobs(args: &ProcessArgs, out_dir: &std::path::Path) -> Result<Vec<Job>> {
             png_dir: args.png_dir.as_ref().map(|d| d.join(stem)),
             trajectory_out: (args.trajectory_out.as_ref())
                 .map(|d| d.join(format!("{}.txt", stem.to_string_lossy()))),
+            pose_graph_out: (args.pose_graph_out.as_ref())
+                .map(|d| d.join(format!("{}.g2o", stem.to_string_lossy()))),
         });
     }
     for (dir, flag) in [
         (&args.png_dir, "--png-dir"),
         (&args.trajectory_out, "--trajectory-out"),
+        (&args.pose_graph_out, "--pose-graph-out"),
     ] {
         if let Some(dir) = dir {
             std::fs::create_dir_all(dir)

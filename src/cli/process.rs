@@ -66,7 +66,8 @@ pub(super) struct ProcessArgs {
     #[arg(long)]
     pub(super) no_loop_closure: bool,
     /// Write the pose graph (a vertex per mapped scan, odometry and loop closure edges) to
-    /// this file as g2o text.
+    /// this file as g2o text (with --out-dir, a folder: one file per log, named after it,
+    /// .g2o).
     #[arg(long, value_name = "FILE.g2o")]
     pub(super) pose_graph_out: Option<PathBuf>,
     /// Grid cell size in metres.
@@ -182,6 +183,7 @@ pub(super) struct Job {
     pub(super) output: PathBuf,
     pub(super) png_dir: Option<PathBuf>,
     pub(super) trajectory_out: Option<PathBuf>,
+    pub(super) pose_graph_out: Option<PathBuf>,
 }
 
 impl ProcessArgs {
@@ -195,6 +197,7 @@ impl ProcessArgs {
             output: output.clone(),
             png_dir: self.png_dir.clone(),
             trajectory_out: self.trajectory_out.clone(),
+            pose_graph_out: self.pose_graph_out.clone(),
         })
     }
 }
@@ -209,6 +212,7 @@ pub(super) fn process_log(
     let mut params = args.params()?;
     params.png_dir = job.png_dir.clone();
     params.trajectory_out = job.trajectory_out.clone();
+    params.pose_graph_out = job.pose_graph_out.clone();
     #[cfg(feature = "rerun")]
     let mut logger = args.rerun.as_deref().map(view::scene_logger).transpose()?;
     #[cfg(feature = "rerun")]

@@ -11,7 +11,7 @@ use std::os::unix::fs::FileExt;
 use rustc_hash::FxHashSet;
 
 use crate::math::{Isometry, Point3, Vector3};
-use crate::odometry::downsample::voxel_of;
+use crate::odometry::downsample::{Thinning, voxel_of};
 use crate::pointcloud::Point;
 
 /// A keyframe: a place on the drive and the local map around it.
@@ -182,6 +182,9 @@ pub struct Segmenter {
     /// The segment's thinned points so far, in the odometry frame.
     points: Vec<Vector3<f64>>,
     seen: FxHashSet<[i32; 3]>,
+    /// A scan is first thinned in its own frame, where a bit per voxel tells: far fewer
+    /// points then reach the hash of the segment's voxels.
+    thinning: Thinning,
     /// Metres driven so far, and where the last scan was.
     path: f64,
     last: Option<Vector3<f64>>,
@@ -196,6 +199,7 @@ impl Segmenter {
             params,
             points: Vec::new(),
             seen: FxHashSet::default(),
+            thinning: Thinning::default(),
             path: 0.0,
             last: None,
             keyframe_path: None,
@@ -220,15 +224,17 @@ impl Segmenter {
             self.path += (here - last).norm();
         }
         self.last = Some(here);
-        let range2 = self.params.range * self.params.range;
-        for p in points {
-            let q = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
-            let r2 = q.norm_squared();
-            if !(r2.is_finite() && r2 <= range2) {
-                continue;
-            }
+        let (range, voxel) = (self.params.range, self.params.voxel);
+        let within = points
+            .iter()
+            .map(|p| Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64))
+            .filter(|q| {
+                let r2 = q.norm_squared();
+                r2.is_finite() && r2 <= range * range
+            });
+        for q in self.thinning.first_per_voxel(within, voxel, range) {
             let world = (odom_from_sensor * Point3::from(q)).coords;
-            if self.seen.insert(voxel_of(&world, self.params.voxel)) {
+            if self.seen.insert(voxel_of(&world, voxel)) {
                 self.points.push(world);
             }
         }

@@ -274,25 +274,36 @@ impl LoopCloser {
     /// The pose graph of every scan, as the odometry gives it: a node per mapped scan,
     /// odometry edges between consecutive scans, and the accepted revisits.
     fn scan_graph(&self) -> PoseGraph {
-        let nodes: Vec<Isometry> = self.scans.iter().map(|(pose, _)| *pose).collect();
-        let mut edges: Vec<Edge> = self
-            .scans
+        let every: Vec<usize> = (0..self.scans.len()).collect();
+        self.graph_at(&every, |c| c.scans)
+    }
+
+    /// The graph of nodes at the scans `at` (in order), odometry edges between consecutive
+    /// ones, and the accepted revisits between the nodes `ends` gives each.
+    fn graph_at(&self, at: &[usize], ends: impl Fn(&Closure) -> [usize; 2]) -> PoseGraph {
+        let nodes: Vec<Isometry> = at.iter().map(|&s| self.scans[s].0).collect();
+        let mut edges: Vec<Edge> = at
             .windows(2)
             .enumerate()
             .map(|(k, w)| Edge {
                 i: k,
                 j: k + 1,
-                measured: w[0].0.inverse() * w[1].0,
-                information: self.params.odometry_information(w[1].1 - w[0].1),
+                measured: nodes[k].inverse() * nodes[k + 1],
+                information: self
+                    .params
+                    .odometry_information(self.scans[w[1]].1 - self.scans[w[0]].1),
                 revisit: false,
             })
             .collect();
-        edges.extend(self.summary.loop_closures.iter().map(|c| Edge {
-            i: c.scans[0],
-            j: c.scans[1],
-            measured: c.earlier_from_later,
-            information: self.params.closure_information(),
-            revisit: true,
+        edges.extend(self.summary.loop_closures.iter().map(|c| {
+            let [i, j] = ends(c);
+            Edge {
+                i,
+                j,
+                measured: c.earlier_from_later,
+                information: self.params.closure_information(),
+                revisit: true,
+            }
         }));
         PoseGraph { nodes, edges }
     }
@@ -332,29 +343,8 @@ impl LoopCloser {
         if at.last() != Some(&last) {
             at.push(last);
         }
-        let nodes: Vec<Isometry> = at.iter().map(|&s| self.scans[s].0).collect();
-        let mut edges: Vec<Edge> = at
-            .windows(2)
-            .enumerate()
-            .map(|(k, w)| Edge {
-                i: k,
-                j: k + 1,
-                measured: nodes[k].inverse() * nodes[k + 1],
-                information: self
-                    .params
-                    .odometry_information(self.scans[w[1]].1 - self.scans[w[0]].1),
-                revisit: false,
-            })
-            .collect();
-        let first_closure = edges.len();
-        edges.extend(self.summary.loop_closures.iter().map(|c| Edge {
-            i: c.keyframes[0],
-            j: c.keyframes[1],
-            measured: c.earlier_from_later,
-            information: self.params.closure_information(),
-            revisit: true,
-        }));
-        let mut graph = PoseGraph { nodes, edges };
+        let first_closure = at.len().saturating_sub(1);
+        let mut graph = self.graph_at(&at, |c| c.keyframes);
         let (solved, off) = graph.solve_consistent(&self.params.solve);
         let finite = graph
             .nodes

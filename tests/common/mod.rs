@@ -198,6 +198,14 @@ pub fn run_python(python: &Path, script: &str, args: &[&str]) -> String {
     String::from_utf8(out.stdout).unwrap()
 }
 
+/// What `rrd_rows.py` reads of the recording at `rrd` with the `rerun` CLI beside `python`:
+/// its rows per "entity Archetype:component", static rows, blueprint and timelines.
+pub fn rrd_rows(python: &Path, rrd: &Path) -> serde_json::Value {
+    let rerun = rerun_cli(python);
+    let out = run_python(python, "rrd_rows.py", &[s(rrd), s(&rerun)]);
+    serde_json::from_str(&out).unwrap()
+}
+
 /// A message of a log: topic, log time, publish time, bytes.
 pub type LogMessage = (String, u64, u64, Vec<u8>);
 
