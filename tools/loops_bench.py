@@ -10,7 +10,7 @@ times for:
   the same `.bin` scans, in its own venv (`.venv-slam`, from tools/slam-requirements.txt:
   kiss-slam pins an older numpy than the tests' venv);
 
-then against the generator's truth: the ATE (`scanmap evaluate`), the closures found (and
+with the outputs (and KISS-SLAM's) on /dev/shm; then against the generator's truth: the ATE (`scanmap evaluate`), the closures found (and
 those between places truly more than 5 m apart), the worst relative-pose error over the
 true revisits (`truth/revisits.txt`), and the final map's occupied precision and recall
 (tools/map_quality.py) against the map `process` makes from the true poses.
@@ -121,7 +121,10 @@ def map_quality(log, seq, odometry):
 
 def run(ratio, peers, runs):
     """Measures both drives; returns the rows, and reports the ratios through `ratio`."""
-    out = CACHE / "out" / "loops"
+    # KISS-SLAM writes no log: the outputs go to tmpfs where there is one, so that the ratio
+    # measures the work, not this machine's disk (the final fsync stays).
+    shm = Path("/dev/shm")
+    out = (shm / "scanmap-bench-loops") if shm.is_dir() else CACHE / "out" / "loops"
     out.mkdir(parents=True, exist_ok=True)
     drives = {
         "loop, 1.4 laps": drive("loop", ["--route", "loop", "--laps", "1.4"]),
@@ -142,8 +145,7 @@ def run(ratio, peers, runs):
         summary = None
         for _ in range(runs):
             for key, argv in commands.items():
-                for f in (out / "closed.mcap", out / "odometry.mcap"):
-                    f.unlink(missing_ok=True)
+                Path(argv[4]).unlink(missing_ok=True)
                 wall, stdout = timed(argv)
                 walls[key].append(wall)
                 if key == "scanmap process":
@@ -183,6 +185,8 @@ def run(ratio, peers, runs):
             rows.append(row)
             got[(name, "slam")] = row
     report(ratio, got, peers)
+    if out.parent == shm:
+        shutil.rmtree(out, ignore_errors=True)
     return rows
 
 

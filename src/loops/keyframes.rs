@@ -11,8 +11,7 @@ use std::os::unix::fs::FileExt;
 use rustc_hash::FxHashSet;
 
 use crate::math::{Isometry, Point3, Vector3};
-use crate::odometry::downsample::{Thinning, voxel_of};
-use crate::pointcloud::Point;
+use crate::odometry::downsample::voxel_of;
 
 /// A keyframe: a place on the drive and the local map around it.
 #[derive(Debug, Clone)]
@@ -182,9 +181,6 @@ pub struct Segmenter {
     /// The segment's thinned points so far, in the odometry frame.
     points: Vec<Vector3<f64>>,
     seen: FxHashSet<[i32; 3]>,
-    /// A scan is first thinned in its own frame, where a bit per voxel tells: far fewer
-    /// points then reach the hash of the segment's voxels.
-    thinning: Thinning,
     /// Metres driven so far, and where the last scan was.
     path: f64,
     last: Option<Vector3<f64>>,
@@ -199,7 +195,6 @@ impl Segmenter {
             params,
             points: Vec::new(),
             seen: FxHashSet::default(),
-            thinning: Thinning::default(),
             path: 0.0,
             last: None,
             keyframe_path: None,
@@ -211,13 +206,14 @@ impl Segmenter {
         self.path
     }
 
-    /// Takes in mapped scan `scan`, at `odom_from_sensor`, with its sensor-frame `points`:
-    /// a keyframe if it ends a segment (the first scan always does).
+    /// Takes in mapped scan `scan`, at `odom_from_sensor`, with its sensor-frame `points` (as
+    /// odometry's map took them in: thinned, deskewed): a keyframe if it ends a segment (the
+    /// first scan always does).
     pub fn add(
         &mut self,
         scan: usize,
         odom_from_sensor: &Isometry,
-        points: &[Point],
+        points: &[Vector3<f64>],
     ) -> Option<Keyframe> {
         let here = odom_from_sensor.translation.vector;
         if let Some(last) = self.last {
@@ -225,15 +221,12 @@ impl Segmenter {
         }
         self.last = Some(here);
         let (range, voxel) = (self.params.range, self.params.voxel);
-        let within = points
-            .iter()
-            .map(|p| Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64))
-            .filter(|q| {
-                let r2 = q.norm_squared();
-                r2.is_finite() && r2 <= range * range
-            });
-        for q in self.thinning.first_per_voxel(within, voxel, range) {
-            let world = (odom_from_sensor * Point3::from(q)).coords;
+        let within = points.iter().filter(|q| {
+            let r2 = q.norm_squared();
+            r2.is_finite() && r2 <= range * range
+        });
+        for q in within {
+            let world = (odom_from_sensor * Point3::from(*q)).coords;
             if self.seen.insert(voxel_of(&world, voxel)) {
                 self.points.push(world);
             }
@@ -285,7 +278,9 @@ mod tests {
             spacing: 10.0,
             ..KeyframeParams::default()
         });
-        let wall: Vec<Point> = (0..20).map(|k| [5.0, k as f32 * 0.6, 0.0, 0.0]).collect();
+        let wall: Vec<Vector3<f64>> = (0..20)
+            .map(|k| Vector3::new(5.0, k as f64 * 0.6, 0.0))
+            .collect();
         let mut keyframes = Vec::new();
         for scan in 0..25 {
             if let Some(k) = segmenter.add(scan, &moved(scan as f64), &wall) {
@@ -297,8 +292,7 @@ mod tests {
         // The last scan's own points come back where they were, to the centimetre.
         let last = &keyframes[2];
         let back: Vec<_> = last.points().collect();
-        for p in &wall {
-            let q = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+        for q in &wall {
             assert!(back.iter().any(|b| (b - q).norm() < 0.01), "{q:?}");
         }
         assert!((last.path - 20.0).abs() < 1e-9);
@@ -307,8 +301,8 @@ mod tests {
     #[test]
     fn a_stored_keyframe_reads_back_as_it_was() {
         let mut segmenter = Segmenter::new(KeyframeParams::default());
-        let points: Vec<Point> = (0..50)
-            .map(|k| [k as f32 * 0.5 - 12.0, 3.0, -1.5, 0.0])
+        let points: Vec<Vector3<f64>> = (0..50)
+            .map(|k| Vector3::new(k as f64 * 0.5 - 12.0, 3.0, -1.5))
             .collect();
         let keyframe = segmenter.add(0, &moved(2.0), &points).unwrap();
         let mut store = Store::default();
@@ -327,7 +321,7 @@ mod tests {
     #[test]
     fn returns_beyond_the_range_are_left_out() {
         let mut segmenter = Segmenter::new(KeyframeParams::default());
-        let far = [[100.0f32, 0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]];
+        let far = [Vector3::new(100.0, 0.0, 0.0), Vector3::new(1.0, 0.0, 0.0)];
         let k = segmenter.add(0, &Isometry::identity(), &far).unwrap();
         assert_eq!(k.len(), 1);
     }

@@ -28,8 +28,7 @@ pub mod verify;
 
 use nalgebra::{Matrix6, Vector6};
 
-use crate::math::Isometry;
-use crate::pointcloud::Point;
+use crate::math::{Isometry, Vector3};
 use graph::{Edge, PoseGraph, SolveParams};
 use keyframes::{Keyframe, KeyframeParams, Segmenter, Store, Stored};
 use verify::{CandidateMap, VerifyParams};
@@ -195,8 +194,8 @@ impl LoopCloser {
     }
 
     /// Takes in the next mapped scan, `odom_from_sensor` by odometry, with its sensor-frame
-    /// points (deskewed): whether it closed a loop.
-    pub fn add(&mut self, odom_from_sensor: &Isometry, points: &[Point]) -> bool {
+    /// points as odometry's map took them in (thinned, deskewed): whether it closed a loop.
+    pub fn add(&mut self, odom_from_sensor: &Isometry, points: &[Vector3<f64>]) -> bool {
         let started = std::time::Instant::now();
         let scan = self.scans.len();
         let keyframe = self.segmenter.add(scan, odom_from_sensor, points);
@@ -378,7 +377,7 @@ impl LoopCloser {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::math::{Point3, Translation3, UnitQuaternion, Vector3};
+    use crate::math::{Point3, Translation3, UnitQuaternion};
 
     /// A walled yard, 40 m square, with pillars here and there and a floor.
     fn yard() -> Vec<Vector3<f64>> {
@@ -454,10 +453,9 @@ mod tests {
         let mut closer = LoopCloser::new(params);
         for (true_pose, odom) in truth.iter().zip(&odometry) {
             let inverse = true_pose.inverse();
-            let points: Vec<Point> = world
+            let points: Vec<Vector3<f64>> = world
                 .iter()
-                .map(|w| inverse * Point3::from(*w))
-                .map(|p| [p.x as f32, p.y as f32, p.z as f32, 0.0])
+                .map(|w| (inverse * Point3::from(*w)).coords)
                 .collect();
             closer.add(odom, &points);
         }

@@ -180,6 +180,9 @@ pub struct Estimate {
     /// The motion and its seconds the scan's points were deskewed by, in place, if they were:
     /// [`deskew::deskew`] by it turns the points as they came into those registered.
     pub deskewed_by: Option<(Isometry, f64)>,
+    /// The scan's points as the map took them in (range-filtered, deskewed, thinned to the
+    /// first per half voxel), in the sensor frame: what loop closure keeps of it.
+    pub map_points: Vec<Vector3<f64>>,
 }
 
 /// Why a scan was not used.
@@ -299,12 +302,16 @@ impl Odometry {
                 threshold: 3.0 * self.threshold.sigma(),
                 covariance: None,
                 deskewed_by: None,
+                map_points: Vec::new(),
             };
             if deskewing {
                 self.first_raw = Some((points.to_vec(), times.to_vec()));
             }
             self.take(stamp_ns, *start, &frame);
-            return Ok(estimate);
+            return Ok(Estimate {
+                map_points: frame,
+                ..estimate
+            });
         };
         let delta = predicted.map_or_else(Isometry::identity, |(d, _)| d);
         let prediction = last_pose * delta;
@@ -410,6 +417,7 @@ impl Odometry {
             threshold: limits.threshold,
             covariance,
             deskewed_by,
+            map_points: frame,
         })
     }
 

@@ -116,10 +116,11 @@ impl OdometryPoses {
             )
         });
         self.seconds += started.elapsed().as_secs_f64();
-        let estimate = result?;
+        let mut estimate = result?;
+        // What the map took of the scan; kept no further than loop closure.
+        let map_points = std::mem::take(&mut estimate.map_points);
         if let Some(loops) = &mut self.loops {
-            self.pool
-                .install(|| loops.add(&estimate.pose, &cloud.points));
+            self.pool.install(|| loops.add(&estimate.pose, &map_points));
         }
         self.last_tf = from_tf;
         let at = format!("scan at {:.6} s", stamp_ns as f64 / 1e9);
