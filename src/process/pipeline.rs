@@ -352,10 +352,8 @@ impl<'p> Run<'p> {
             self.warn(format!("{}: {warning}", self.cloud_topic), events);
         }
         let first_scan = self.counts.scans + self.in_flight.len() == 0;
-        if let Some(first) = &mut self.first {
-            if first_scan && first.poses.iter().flatten().all(|p| p.is_err()) {
-                first.fixed_below = self.poses.fixed_below(&cloud.frame);
-            }
+        if let Some(first) = self.first.as_mut().filter(|_| first_scan) {
+            first.fixed_below = self.poses.fixed_below(&cloud.frame);
         }
         let posed = FirstPose {
             world_from_sensor,
