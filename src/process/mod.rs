@@ -15,6 +15,7 @@
 //! cloud's own thread (`voxel_worker`), which takes them in order whatever order they arrive
 //! in, so the output does not depend on timing.
 
+mod feed;
 mod fixed_poses;
 mod odometry_poses;
 mod outputs;

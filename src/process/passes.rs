@@ -1,17 +1,21 @@
 //! One pass over the log, or two. Poses from TF, or from odometry without loop closure, are
-//! final as they come: one pass writes everything. With loop closure, the first pass poses
-//! every cloud and keeps the poses; it writes the outputs too, as long as no loop has closed,
-//! so that a drive that never comes back costs one pass. Once a loop closes (or when a viewer
-//! watches, which must see the final poses only), the first pass only poses, the pose graph is
-//! solved after it, and a second pass reads the log again and writes everything from the
-//! corrected poses.
+//! final as they come: one pass writes everything. With loop closure, the first pass only poses
+//! every cloud and keeps the poses. Beside it, a writer reads the log on its own and writes
+//! every output from those poses as they come, on the cores the first pass leaves idle and at
+//! the lowest priority, so that it never slows the first: a drive that never comes back is
+//! done when the writer is. Once a loop closes, the writer is abandoned (its files are never
+//! put in place); after the first pass the pose graph is solved, and a second pass reads the
+//! log again and writes everything from the corrected poses. When a viewer watches, which
+//! must see the final poses only, no writer runs beside the first pass.
 
 use std::collections::HashMap;
 use std::io::Write;
 use std::path::Path;
+use std::sync::Arc;
 use std::time::Instant;
 
-use super::fixed_poses::FixedPoses;
+use super::feed::{Feed, Frames};
+use super::fixed_poses::{FirstPass, FixedPoses};
 use super::pipeline::{Finished, Pass, Run};
 use super::{Event, Observer, PoseMode, ProcessParams, ProcessSummary};
 use crate::error::{Error, Result};
@@ -44,32 +48,48 @@ pub(super) fn run<'a>(
             });
         }
         let run = Run::start(reader, output, params, topic, observer, events, Pass::Only)?;
-        let finished = read(reader, run, output, started, events)?;
+        let finished = read(reader, run, output, started, events, &|| false)?;
         return Ok(finished.summary.expect("a single pass writes"));
     }
-    let writing = observer.is_none();
-    let (watching_first, watching_second) = if writing {
-        (observer, None)
-    } else {
-        (None, observer)
+    // A viewer must see the final poses only: it watches the second pass, and nothing
+    // writes beside the first.
+    let feed = observer.is_none().then(|| Arc::new(Feed::default()));
+    let pass = Pass::First { feed: feed.clone() };
+    let (finished, beside) = std::thread::scope(|scope| {
+        let beside = feed.as_ref().map(|feed| {
+            let (feed, topic, input) = (feed.clone(), topic.clone(), reader.path());
+            scope.spawn(move || {
+                let written = write_beside(input, output, params, topic, &feed, started);
+                if written.is_err() {
+                    feed.fail();
+                }
+                written
+            })
+        });
+        let failed = || feed.as_ref().is_some_and(|f| f.failed());
+        let first = Run::start(reader, output, params, topic.clone(), None, events, pass)
+            .and_then(|run| read(reader, run, output, started, events, &failed));
+        // The writer stops, or goes on to the end with every pose told.
+        if let Some(feed) = &feed {
+            match &first {
+                Ok(Finished { first: Some(f), .. }) => feed.done(frames_of(f), f.odometry_counts),
+                _ => feed.abandon(),
+            }
+        }
+        let beside = beside.map(|b| b.join().unwrap_or_else(|p| std::panic::resume_unwind(p)));
+        (first, beside)
+    });
+    // The writer's own failure stopped the first pass: it is the one to tell.
+    let beside = match beside {
+        Some(Err(e)) if feed.as_ref().is_some_and(|f| f.failed()) => return Err(e),
+        beside => beside,
     };
-    let pass = Pass::First { writing };
-    let run = Run::start(
-        reader,
-        output,
-        params,
-        topic.clone(),
-        watching_first,
-        events,
-        pass,
-    )?;
-    let finished = read(reader, run, output, started, events)?;
     let Finished {
-        summary,
         first,
         loops,
         warnings,
-    } = finished;
+        ..
+    } = finished?;
     let first = first.expect("a first pass keeps its poses");
     let (corrected, loop_summary, graph) = match loops {
         Some(closer) => {
@@ -81,8 +101,17 @@ pub(super) fn run<'a>(
         }
         None => (None, None, None),
     };
-    let mut summary = match summary {
-        Some(summary) => summary,
+    let beside = match beside {
+        // Finished before the pass closed a loop: the outputs are final, unless the pose
+        // graph corrected them after all.
+        Some(Ok(summary)) if corrected.is_none() => Some(summary),
+        _ => None,
+    };
+    let mut summary = match beside {
+        Some(mut summary) => {
+            summary.warnings = merged(warnings, summary.warnings);
+            summary
+        }
         None => {
             let map_from_odom = corrected.as_ref().map(|c| c.map_from_odom.as_slice());
             let fixed = FixedPoses::new(first, map_from_odom);
@@ -97,11 +126,11 @@ pub(super) fn run<'a>(
                 output,
                 params,
                 topic,
-                watching_second,
+                observer,
                 &mut second_events,
                 pass,
             )?;
-            let mut summary = read(reader, run, output, started, &mut second_events)?
+            let mut summary = read(reader, run, output, started, &mut second_events, &|| false)?
                 .summary
                 .expect("a second pass writes");
             summary.warnings = merged(warnings, summary.warnings);
@@ -124,19 +153,84 @@ pub(super) fn run<'a>(
     Ok(summary)
 }
 
-/// Reads the whole log through `run`, and finishes it.
+/// The writer beside the first pass: every output, from odometry's poses as the first pass
+/// finds them, at the lowest priority so that it takes only the time the first pass leaves
+/// idle. The first pass abandons it when a loop closes.
+fn write_beside(
+    input: &Path,
+    output: &Path,
+    params: &ProcessParams,
+    topic: String,
+    feed: &Arc<Feed>,
+    started: Instant,
+) -> Result<ProcessSummary> {
+    lowest_priority();
+    let threads = std::thread::available_parallelism().map_or(2, |n| n.get());
+    // Its own pool, of threads as low in priority as this one, for the scans and chunks it
+    // prepares; this thread is one of them.
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads + 1)
+        .thread_name(|i| format!("beside-{i}"))
+        .build()
+        .map_err(|e| Error::Output {
+            path: output.to_path_buf(),
+            message: format!("no threads for the writer: {e}"),
+        })?;
+    let deskews = params.poses != PoseMode::Tf && params.odometry.deskew;
+    let fixed = FixedPoses::fed(feed.clone(), params.poses, deskews);
+    let pass = Pass::Second(Box::new(fixed), Vec::new());
+    let mut quiet = |_: Event| {};
+    pool.install(|| {
+        // Its own reader: a ROS 2 bag's database is read by one thread.
+        let reader = &Source::open(input, params.strict)?;
+        let run = Run::start(reader, output, params, topic, None, &mut quiet, pass)?;
+        let finished = read(reader, run, output, started, &mut quiet, &|| {
+            feed.abandoned()
+        })?;
+        Ok(finished.summary.expect("a writing pass writes"))
+    })
+}
+
+/// Puts this thread, and the threads it starts, below every other: it runs only on a core
+/// that would be idle otherwise, and gives way at once to a thread of the first pass.
+fn lowest_priority() {
+    #[cfg(target_os = "linux")]
+    // SAFETY: sched_setscheduler on this thread's own id changes only its scheduling, and the
+    // parameter is a valid sched_param.
+    unsafe {
+        let param = libc::sched_param { sched_priority: 0 };
+        libc::sched_setscheduler(libc::gettid(), libc::SCHED_IDLE, &param);
+    }
+}
+
+/// The frames a first pass posed in.
+fn frames_of(first: &FirstPass) -> Frames {
+    Frames {
+        world: first.world.clone(),
+        odom_frame: first.odom_frame.clone(),
+        mode: first.mode,
+        fixed_below: first.fixed_below.clone(),
+    }
+}
+
+/// Reads the whole log through `run`, and finishes it; stops with [`Error::Interrupted`]
+/// once `stop` says so.
 fn read(
     reader: &Source,
     mut run: Run<'_>,
     output: &Path,
     started: Instant,
     events: &mut dyn FnMut(Event),
+    stop: &dyn Fn() -> bool,
 ) -> Result<Finished> {
     let total = message_count(reader.summary(), run.cloud_topic());
     // One thread reads and decompresses the next chunk while this one writes: decompressing
     // point clouds is a large part of this thread's work otherwise. Each reader holds a chunk
     // more in memory, and the pool keeps both cores busy meanwhile.
     reader.for_each_read_ahead_of(None, 1, |event| {
+        if stop() {
+            return Err(Error::Interrupted);
+        }
         let done = run.visit(event, events)?;
         events(Event::Progress { done, total });
         Ok(())

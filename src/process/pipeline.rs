@@ -5,9 +5,11 @@
 use std::collections::VecDeque;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::sync::mpsc::{Receiver, sync_channel};
 
-use super::fixed_poses::{FirstPass, FirstPose, FixedPoses};
+use super::feed::{Feed, FirstPose, Frames};
+use super::fixed_poses::{FirstPass, FixedPoses};
 use super::odometry_poses::Matched;
 use super::outputs::{Outputs, ScanTime};
 use super::passthrough::Passthrough;
@@ -49,13 +51,9 @@ struct InFlight {
 pub(super) enum Pass {
     /// The only one: poses from TF, or odometry without loop closure.
     Only,
-    /// The first of two: every pose is kept for a second pass. With `writing`, the outputs
-    /// are written too, until a loop is closed: a drive that never comes back is then done
-    /// in one pass.
-    First {
-        /// Whether the outputs are written.
-        writing: bool,
-    },
+    /// The first of two: every pose is kept for a second pass, and told to `feed`, the
+    /// writer beside this pass, until a loop closes.
+    First { feed: Option<Arc<Feed>> },
     /// The second: the first pass's poses, corrected, and the lines of the closures to draw.
     Second(Box<FixedPoses>, Vec<[[f64; 3]; 2]>),
 }
@@ -101,8 +99,10 @@ pub(super) struct Run<'p> {
     last_scan: Option<ScanTime>,
     /// `--trajectory-out`, written a scan at a time and put in place after the log.
     trajectory_out: Option<(AtomicFile, BufWriter<Writeback>)>,
-    /// Whether the outputs are being written (not in a first pass that closed a loop).
+    /// Whether the outputs are written (not in a first pass).
     writing: bool,
+    /// In a first pass, the writer beside it, until a loop closes.
+    feed: Option<Arc<Feed>>,
     /// In a first pass, every cloud's pose so far by index.
     first: Option<FirstPass>,
     /// In a second pass, the closures to draw.
@@ -158,7 +158,11 @@ impl<'p> Run<'p> {
             cloud_topic,
             passthrough,
             out,
-            writing: !matches!(pass, Pass::First { writing: false }),
+            writing: !matches!(pass, Pass::First { .. }),
+            feed: match &pass {
+                Pass::First { feed } => feed.clone(),
+                _ => None,
+            },
             first: matches!(pass, Pass::First { .. }).then(|| FirstPass {
                 poses: Vec::new(),
                 world: String::new(),
@@ -354,17 +358,24 @@ impl<'p> Run<'p> {
         let first_scan = self.counts.scans + self.in_flight.len() == 0;
         if let Some(first) = self.first.as_mut().filter(|_| first_scan) {
             first.fixed_below = self.poses.fixed_below(&cloud.frame);
+            if let Some(feed) = &self.feed {
+                feed.frames(Frames {
+                    world: self.poses.world_name().to_string(),
+                    odom_frame: self.poses.odom_frame().map(str::to_string),
+                    mode: self.poses.mode(),
+                    fixed_below: first.fixed_below.clone(),
+                });
+            }
         }
         let posed = FirstPose {
             world_from_sensor,
             matched: matched.clone(),
         };
         self.remember(cloud.index, Some(Ok(posed)));
-        if self.writing && self.poses.closed_loop() && self.first.is_some() {
-            // The outputs so far are from poses the closure will change: the first pass goes
-            // on posing only, and a second maps with the corrected poses.
-            self.writing = false;
-            self.in_flight.clear();
+        if let Some(feed) = self.feed.take_if(|_| self.poses.closed_loop()) {
+            // The writer's outputs are from poses the closure will change: a second pass maps
+            // with the corrected poses.
+            feed.abandon();
             events(Event::Note(
                 "a loop closed: the scans are mapped again with the corrected poses after \
                  this pass",

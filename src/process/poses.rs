@@ -127,7 +127,7 @@ impl PoseSource {
     pub fn odom_frame(&self) -> Option<&str> {
         match self {
             PoseSource::Odometry(o) => o.odom_frame.as_deref(),
-            PoseSource::Fixed(f) => f.first.odom_frame.as_deref(),
+            PoseSource::Fixed(f) => f.odom_frame(),
             _ => None,
         }
     }
@@ -189,7 +189,7 @@ impl PoseSource {
                 }
                 None => (o.world.clone(), None),
             },
-            PoseSource::Fixed(f) => (f.first.world.clone(), None),
+            PoseSource::Fixed(f) => (f.world().to_string(), None),
         }
     }
 
@@ -198,7 +198,7 @@ impl PoseSource {
         match self {
             PoseSource::Tf(s) | PoseSource::Auto(s, ..) => s.world_name(),
             PoseSource::Odometry(o) => &o.world,
-            PoseSource::Fixed(f) => &f.first.world,
+            PoseSource::Fixed(f) => f.world(),
         }
     }
 
@@ -246,7 +246,7 @@ impl PoseSource {
     /// The frames fixed below `frame`, as `(child, frame_from_child)`.
     pub fn fixed_below(&self, frame: &str) -> Vec<(String, Isometry)> {
         if let PoseSource::Fixed(f) = self {
-            return f.first.fixed_below.clone();
+            return f.fixed_below().to_vec();
         }
         self.tf()
             .map_or_else(Vec::new, |s| s.tf.static_children(frame))
@@ -259,7 +259,7 @@ impl PoseSource {
             PoseSource::Odometry(o) if o.tf.is_some() => PoseMode::TfInit,
             PoseSource::Odometry(_) => PoseMode::Odometry,
             PoseSource::Auto(..) => PoseMode::Auto,
-            PoseSource::Fixed(f) => f.first.mode,
+            PoseSource::Fixed(f) => f.mode(),
         }
     }
 
@@ -268,7 +268,7 @@ impl PoseSource {
     pub fn odometry_counts(&self) -> Option<(usize, usize, f64)> {
         match self {
             PoseSource::Odometry(o) => Some((o.predicted, o.degenerate, o.seconds)),
-            PoseSource::Fixed(f) => f.first.odometry_counts,
+            PoseSource::Fixed(f) => f.odometry_counts(),
             _ => None,
         }
     }

@@ -1,12 +1,12 @@
 //! How a run ends: the clouds still waiting mapped, the scans in flight finished, the last map,
-//! voxels and pictures written and the log closed; or, in a first pass that stopped writing,
-//! only the poses kept.
+//! voxels and pictures written and the log closed; or, in a first pass of two, only the poses
+//! kept.
 
 use std::io::Write;
 use std::path::Path;
 use std::time::Instant;
 
-use super::super::fixed_poses::FirstPose;
+use super::super::feed::FirstPose;
 use super::super::{Event, OdometrySummary, ProcessSummary};
 use super::{Finished, PoseMode, Run};
 use crate::error::{Error, Result};
@@ -18,6 +18,9 @@ impl Run<'_> {
         index: usize,
         pose: Option<std::result::Result<FirstPose, String>>,
     ) {
+        if let Some(feed) = &self.feed {
+            feed.pose(index, pose.clone());
+        }
         if let Some(first) = &mut self.first {
             if first.poses.len() <= index {
                 first.poses.resize(index + 1, None);
@@ -27,8 +30,8 @@ impl Run<'_> {
     }
 
     /// Maps every cloud still waiting, finishes every scan, publishes the last map, the rest
-    /// of the voxel cloud and the final pictures, and finishes the log; in a first pass that
-    /// stopped writing, only poses the clouds still waiting.
+    /// of the voxel cloud and the final pictures, and finishes the log; in a first pass of
+    /// two, only poses the clouds still waiting.
     pub fn finish(
         mut self,
         output: &Path,
