@@ -30,6 +30,14 @@ pub enum Error {
         message: String,
     },
 
+    /// A binary file is damaged at a byte offset.
+    #[error("{}: byte {offset}: {message}", path.display())]
+    Corrupt {
+        path: PathBuf,
+        offset: usize,
+        message: String,
+    },
+
     /// A `.bin` scan's size is not a whole number of 16-byte points.
     #[error(
         "{}: size {len} bytes is not a multiple of 16 (x, y, z, reflectance as float32); \

@@ -50,6 +50,8 @@ pub const TRAJECTORY_TOPIC: &str = "/scanmap/trajectory";
 pub const MAP_POINTS_TOPIC: &str = "/scanmap/map_points";
 /// Each scan's pose and velocity from scan matching, `nav_msgs/Odometry`.
 pub const ODOMETRY_TOPIC: &str = "/scanmap/odometry";
+/// The 3D occupancy map, `octomap_msgs/Octomap` (a binary tree, as `octomap_server`'s).
+pub const OCTOMAP_TOPIC: &str = "/scanmap/octomap";
 /// The accepted loop closures, a line each, `visualization_msgs/MarkerArray`.
 pub const LOOP_CLOSURES_TOPIC: &str = "/scanmap/loop_closures";
 /// Scan matching's `world → sensor` transforms when the input has a `/tf` of its own,

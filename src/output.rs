@@ -30,9 +30,15 @@ pub struct AtomicFile {
 }
 
 impl AtomicFile {
-    /// Starts writing `destination`. Fails if its folder does not exist.
+    /// Starts writing `destination`. Fails if its folder does not exist, or it is a folder.
     pub fn create(destination: &Path) -> Result<AtomicFile> {
         let parent = existing_parent(destination)?;
+        if destination.is_dir() {
+            return Err(Error::Output {
+                path: destination.to_path_buf(),
+                message: "is a folder; a file cannot replace it".into(),
+            });
+        }
         let name = destination
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())

@@ -36,7 +36,14 @@ fn drive() -> &'static Drive {
         let during = dir.join("during.rrd");
         let target = format!("save:{}", during.display());
         let rerun = ["--rerun", target.as_str()];
-        let mut args = vec!["process", s(&converted), "-o", s(&processed), "-q"];
+        let mut args = vec![
+            "process",
+            s(&converted),
+            "-o",
+            s(&processed),
+            "-q",
+            "--map-3d",
+        ];
         args.extend(rerun);
         run_ok(&args);
         Drive {
@@ -108,6 +115,8 @@ fn assert_processed_scene(rows: &BTreeMap<String, u64>) {
         // The map at scans 10 and 20 and after the last; the image of it with each.
         ("world/grid/map GridMap:data", 3),
         ("map Image:buffer", 3),
+        // The 3D map's occupied voxels with each map (--map-3d).
+        ("world/voxels Points3D:positions", 3),
         // Static: the frames, and KITTI's camera fixed below the sensor.
         ("calibration TextDocument:text", 1),
         ("world/sensor/camera_0 Transform3D:translation", 1),
@@ -187,6 +196,33 @@ fn max_points_decimates_the_display_only() {
     let full = run_ok(&["view", s(&d.processed), "--save", s(&rrd), "--json"]);
     let full: serde_json::Value = serde_json::from_str(&full).unwrap();
     assert!(full["points"].as_u64().unwrap() > 5 * points, "{full}");
+}
+
+#[test]
+fn the_3d_voxels_are_sized_to_the_voxel_and_can_be_left_out() {
+    let d = drive();
+    let Some(python) = python() else { return };
+    let rrd = d.dir.join("voxels.rrd");
+    run_ok(&["view", s(&d.processed), "--save", s(&rrd)]);
+    assert_rrd_verifies(&python, &rrd);
+    let voxels = run_python(&python, "rrd_voxels.py", &[s(&rrd), s(&rerun_cli(&python))]);
+    let voxels: serde_json::Value = serde_json::from_str(&voxels).unwrap();
+    // Each map's voxels (scans 10 and 20, and the last), as wide as a 0.2 m voxel.
+    assert_eq!(voxels, serde_json::json!({"rows": 3, "radii": [0.1]}));
+    let without = d.dir.join("no-voxels.rrd");
+    run_ok(&[
+        "view",
+        s(&d.processed),
+        "--save",
+        s(&without),
+        "--no-voxels",
+    ]);
+    let Some(rows) = rows(&without) else { return };
+    assert!(
+        !rows.keys().any(|k| k.starts_with("world/voxels")),
+        "{rows:#?}"
+    );
+    assert_eq!(count(&rows, "world/scan Points3D:positions"), SCANS as u64);
 }
 
 #[test]

@@ -32,12 +32,14 @@ from ._scanmap import ScanmapError
 __all__ = [
     "Cloud",
     "Grid",
+    "Octomap",
     "ScanmapError",
     "convert",
     "info",
     "process",
     "read_clouds",
     "read_grids",
+    "read_octomap",
     "read_trajectory",
     "synth",
 ]
@@ -140,6 +142,28 @@ def read_clouds(path: PathLike, topic: str | None = None) -> Iterator[Cloud]:
     for stamp, frame, names, count, values in _scanmap.messages(os.fspath(path), "cloud", topic):
         array = np.frombuffer(values, dtype="<f4").reshape(count, len(names))
         yield Cloud(stamp, frame, array, list(names))
+
+
+class Octomap(NamedTuple):
+    """A 3D occupancy map: OctoMap's tree, its pruned leaves expanded to voxels."""
+
+    occupied: np.ndarray
+    """float64, shape (N, 3): the centre of each occupied voxel, m."""
+    free: np.ndarray
+    """float64, shape (M, 3): the centre of each free voxel, m."""
+    resolution: float
+    """The edge of a voxel, m."""
+
+
+def read_octomap(path: PathLike) -> Octomap:
+    """The 3D map in an OctoMap ``.bt`` file (``process --octomap-out``, or any OctoMap binary
+    tree), or the last ``/scanmap/octomap`` message of a log that ``process --map-3d`` wrote."""
+    resolution, occupied, free = _scanmap.octomap(os.fspath(path))
+    return Octomap(
+        np.frombuffer(occupied, dtype="<f8").reshape(-1, 3),
+        np.frombuffer(free, dtype="<f8").reshape(-1, 3),
+        float(resolution),
+    )
 
 
 TRAJECTORY_COLUMNS = ["stamp", "x", "y", "z", "qx", "qy", "qz", "qw"]

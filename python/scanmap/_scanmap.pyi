@@ -14,3 +14,7 @@ def output_name(path: str) -> str:
 
 def messages(path: str, kind: str, topic: str | None = None) -> Iterator[Any]:
     """The messages of `topic` in a log, decoded as `kind` ("grid", "cloud" or "path")."""
+
+def octomap(path: str) -> tuple[float, bytes, bytes]:
+    """The tree of a .bt file or of a log's last /scanmap/octomap: resolution, and the occupied
+    and free voxel centres as packed little-endian float64 x y z."""

@@ -293,11 +293,37 @@ impl Messages {
     }
 }
 
+/// The tree of a `.bt` file or of the last `/scanmap/octomap` message of a log: its
+/// resolution, and its occupied and free voxel centres as packed little-endian float64 x y z.
+#[pyfunction]
+fn octomap(py: Python<'_>, path: std::path::PathBuf) -> PyResult<(f64, Py<PyBytes>, Py<PyBytes>)> {
+    let worker = std::thread::spawn(move || -> anyhow::Result<(f64, Vec<u8>, Vec<u8>)> {
+        let tree = scanmap::octomap::read_tree(&path)?;
+        let (occupied, free) = tree.voxel_centres();
+        let bytes = |centres: Vec<[f64; 3]>| -> Vec<u8> {
+            centres
+                .iter()
+                .flatten()
+                .flat_map(|v| v.to_le_bytes())
+                .collect()
+        };
+        Ok((tree.resolution(), bytes(occupied), bytes(free)))
+    });
+    let (resolution, occupied, free) =
+        wait(py, worker)?.map_err(|e| ScanmapError::new_err(message(&e)))?;
+    Ok((
+        resolution,
+        PyBytes::new(py, &occupied).unbind(),
+        PyBytes::new(py, &free).unbind(),
+    ))
+}
+
 #[pymodule]
 fn _scanmap(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(run, m)?)?;
     m.add_function(wrap_pyfunction!(messages, m)?)?;
     m.add_function(wrap_pyfunction!(output_name, m)?)?;
+    m.add_function(wrap_pyfunction!(octomap, m)?)?;
     m.add("ScanmapError", m.py().get_type::<ScanmapError>())?;
     Ok(())
 }

@@ -90,6 +90,39 @@ def test_the_trajectory_is_the_command_lines_tum_file(processed):
     assert len(frame) == 12
 
 
+def voxel_keys(centres, resolution):
+    return {tuple(k) for k in np.floor(centres / resolution).astype(np.int64)}
+
+
+def test_the_3d_map_is_the_tree_pyoctomap_reads_from_the_bt_file_and_the_log(cli, drive, tmp_path):
+    import pyoctomap
+    out, bt = tmp_path / "3d.mcap", tmp_path / "map.bt"
+    done = run(cli, "process", drive["log"], "-o", out, "-q", "--poses", "tf", "--octomap-out", bt)
+    assert done.returncode == 0, done.stderr
+    ours = scanmap.read_octomap(bt)
+    assert ours.resolution == pytest.approx(0.2)
+    assert ours.occupied.dtype == np.float64 and ours.occupied.shape[1] == 3
+    assert len(ours.occupied) > 1000 and len(ours.free) > len(ours.occupied)
+    theirs = pyoctomap.OcTree(0.1)
+    assert theirs.readBinary(str(bt))
+    occupied, free = set(), set()
+    res = theirs.getResolution()
+    for it in theirs.begin_leafs():
+        n = round(it.getSize() / res)
+        corner = np.array(it.getCoordinate()) - it.getSize() / 2
+        base = np.floor(corner / res + 0.5).astype(np.int64)
+        keys = {tuple(base + [i, j, k]) for i in range(n) for j in range(n) for k in range(n)}
+        (occupied if theirs.isNodeOccupied(it.current_node) else free).update(keys)
+    assert voxel_keys(ours.occupied, res) == occupied
+    assert voxel_keys(ours.free, res) == free
+    # The log's last /scanmap/octomap holds the same tree.
+    from_log = scanmap.read_octomap(out)
+    np.testing.assert_array_equal(from_log.occupied, ours.occupied)
+    np.testing.assert_array_equal(from_log.free, ours.free)
+    with pytest.raises(scanmap.ScanmapError, match="/scanmap/octomap"):
+        scanmap.read_octomap(drive["log"])
+
+
 def test_clouds_are_the_scan_files_points(drive):
     bins = sorted((drive["seq"] / "velodyne").glob("*.bin"))
     clouds = list(scanmap.read_clouds(drive["log"]))

@@ -82,12 +82,18 @@ fn jobs(args: &ProcessArgs, out_dir: &std::path::Path) -> Result<Vec<Job>> {
                 .map(|d| d.join(format!("{}.txt", stem.to_string_lossy()))),
             pose_graph_out: (args.pose_graph_out.as_ref())
                 .map(|d| d.join(format!("{}.g2o", stem.to_string_lossy()))),
+            octomap_out: (args.octomap_out.as_ref())
+                .map(|d| d.join(format!("{}.bt", stem.to_string_lossy()))),
+            map_out: (args.map_out.as_ref())
+                .map(|d| d.join(format!("{}.ply", stem.to_string_lossy()))),
         });
     }
     for (dir, flag) in [
         (&args.png_dir, "--png-dir"),
         (&args.trajectory_out, "--trajectory-out"),
         (&args.pose_graph_out, "--pose-graph-out"),
+        (&args.octomap_out, "--octomap-out"),
+        (&args.map_out, "--map-out"),
     ] {
         if let Some(dir) = dir {
             std::fs::create_dir_all(dir)

@@ -64,6 +64,8 @@ pub(super) fn run_demo(args: DemoArgs) -> Result<ExitCode> {
 
     let processed = args.out.join("demo-processed.mcap");
     let pictures = args.out.join("pictures");
+    let octomap = args.out.join("demo-map.bt");
+    let map_cloud = args.out.join("demo-map.ply");
     if pictures.exists() {
         std::fs::remove_dir_all(&pictures)
             .with_context(|| format!("cannot clear {}", pictures.display()))?;
@@ -89,6 +91,10 @@ pub(super) fn run_demo(args: DemoArgs) -> Result<ExitCode> {
         map_every: 10,
         voxel: 0.2,
         png_dir: Some(pictures.clone()),
+        map_3d: true,
+        voxel_3d: None,
+        octomap_out: Some(octomap.clone()),
+        map_out: Some(map_cloud.clone()),
         strict: false,
         trajectory_out: None,
         trajectory_format: TrajectoryFormat::Tum,
@@ -115,6 +121,14 @@ pub(super) fn run_demo(args: DemoArgs) -> Result<ExitCode> {
         pictures.join("map_points_top.png").display()
     );
     println!("Every grid:      {}/grid_*.png", pictures.display());
+    println!(
+        "The 3D map:      {} (octovis, octomap_server)",
+        octomap.display()
+    );
+    println!(
+        "The map cloud:   {} (CloudCompare, Open3D)",
+        map_cloud.display()
+    );
     println!(
         "Open the logs in Foxglove (File > Open local file), or with Rerun: rerun {}",
         processed.display()

@@ -11,11 +11,17 @@ use super::{
     LogFlags, MAX_WINDOW, OutputFlags, PROCESS_ZSTD_LEVEL, batch, progress_bar, view, warnings,
 };
 use crate::loops::LoopParams;
+use crate::map3d::Map3dParams;
 use crate::odometry::OdometryParams;
 use crate::process::{
     Event, MapperParams, Method, PoseMode, ProcessParams, ProcessSummary, process_observed,
 };
 use crate::trajectory::TrajectoryFormat;
+
+/// The 3D map's voxel edge, metres: OctoMap's 16-bit keys span 65536 voxels an axis (±328 m
+/// at the smallest), and above the largest the map says little.
+const MIN_VOXEL_3D: f64 = 0.01;
+const MAX_VOXEL_3D: f64 = 10.0;
 
 #[derive(Debug, Args)]
 pub(super) struct ProcessArgs {
@@ -96,6 +102,23 @@ pub(super) struct ProcessArgs {
     /// into this folder (created; must not hold files).
     #[arg(long)]
     pub(super) png_dir: Option<PathBuf>,
+    /// Build a 3D occupancy map (log-odds voxels ray-cast from the sensor, OctoMap's sensor
+    /// model), published on /scanmap/octomap at the map's cadence and after the last scan.
+    #[arg(long)]
+    pub(super) map_3d: bool,
+    /// The 3D map's voxel edge in metres (implies --map-3d).
+    #[arg(long, value_name = "M")]
+    pub(super) voxel_3d: Option<f64>,
+    /// Write the final 3D map to this file as an OctoMap binary tree (.bt), as octovis,
+    /// octomap_server and pyoctomap read it (implies --map-3d; with --out-dir, a folder: one
+    /// file per log, named after it, .bt).
+    #[arg(long, value_name = "FILE.bt")]
+    pub(super) octomap_out: Option<PathBuf>,
+    /// Write the voxel map cloud (every point of /scanmap/map_points) to this file: .ply or
+    /// .pcd, binary, x y z intensity (with --out-dir, a folder: one file per log, named after
+    /// it, .ply).
+    #[arg(long, value_name = "FILE.ply|FILE.pcd")]
+    pub(super) map_out: Option<PathBuf>,
     /// Any malformed or unposed cloud is fatal.
     #[arg(long)]
     pub(super) strict: bool,
@@ -145,6 +168,16 @@ impl ProcessArgs {
                 self.min_range
             );
         }
+        let map3d = match self.voxel_3d {
+            Some(v) if !(v.is_finite() && (MIN_VOXEL_3D..=MAX_VOXEL_3D).contains(&v)) => bail!(
+                "--voxel-3d must be between {MIN_VOXEL_3D} and {MAX_VOXEL_3D} metres, not {v}"
+            ),
+            Some(voxel) => Some(Map3dParams {
+                voxel,
+                ..Map3dParams::default()
+            }),
+            None => (self.map_3d || self.octomap_out.is_some()).then(Map3dParams::default),
+        };
         Ok(ProcessParams {
             cloud_topic: self.cloud_topic.clone(),
             world_frame: self.world_frame.clone(),
@@ -170,6 +203,9 @@ impl ProcessArgs {
             strict: self.strict,
             writer: self.log.writer_params(PROCESS_ZSTD_LEVEL),
             png_dir: self.png_dir.clone(),
+            map3d,
+            octomap_out: self.octomap_out.clone(),
+            map_out: self.map_out.clone(),
             trajectory_out: self.trajectory_out.clone(),
             trajectory_format: self.trajectory_format,
             ..ProcessParams::default()
@@ -184,6 +220,8 @@ pub(super) struct Job {
     pub(super) png_dir: Option<PathBuf>,
     pub(super) trajectory_out: Option<PathBuf>,
     pub(super) pose_graph_out: Option<PathBuf>,
+    pub(super) octomap_out: Option<PathBuf>,
+    pub(super) map_out: Option<PathBuf>,
 }
 
 impl ProcessArgs {
@@ -198,6 +236,8 @@ impl ProcessArgs {
             png_dir: self.png_dir.clone(),
             trajectory_out: self.trajectory_out.clone(),
             pose_graph_out: self.pose_graph_out.clone(),
+            octomap_out: self.octomap_out.clone(),
+            map_out: self.map_out.clone(),
         })
     }
 }
@@ -213,6 +253,8 @@ pub(super) fn process_log(
     params.png_dir = job.png_dir.clone();
     params.trajectory_out = job.trajectory_out.clone();
     params.pose_graph_out = job.pose_graph_out.clone();
+    params.octomap_out = job.octomap_out.clone();
+    params.map_out = job.map_out.clone();
     #[cfg(feature = "rerun")]
     let mut logger = args.rerun.as_deref().map(view::scene_logger).transpose()?;
     #[cfg(feature = "rerun")]

@@ -30,6 +30,9 @@ pub(super) struct ViewArgs {
     /// Show at most N points of each scan (evenly spaced). Only the display is decimated.
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     max_points: Option<u64>,
+    /// Do not show the 3D map's voxels (/scanmap/octomap, from process --map-3d).
+    #[arg(long)]
+    no_voxels: bool,
     /// The PointCloud2 topic (default: the log's only one).
     #[arg(long)]
     cloud_topic: Option<String>,
@@ -76,6 +79,7 @@ mod with_rerun {
             world_frame: args.world_frame.clone(),
             logger: LoggerParams {
                 max_points: args.max_points.map(|n| n as usize),
+                voxels: !args.no_voxels,
             },
         };
         let mut warnings = crate::cli::warnings::Warnings::default();

@@ -1,10 +1,14 @@
 //! Scan files as mapping and SLAM tools export them, one cloud a file: PCD (ascii, binary,
 //! binary_compressed) and PLY (ascii, binary either endian). Each becomes the parts of a
-//! `sensor_msgs/PointCloud2`, every field kept with its type.
+//! `sensor_msgs/PointCloud2`, every field kept with its type. And the other way: a map cloud
+//! written as a binary PLY or PCD file ([`CloudWriter`]).
 
 mod lzf;
 pub mod pcd;
 pub mod ply;
+mod write;
+
+pub use write::{CloudFormat, CloudWriter};
 
 use std::path::Path;
 

@@ -40,6 +40,7 @@ use crate::error::Result;
 use crate::grid::GridWindow;
 use crate::input;
 use crate::loops::{LoopParams, LoopSummary};
+use crate::map3d::{Map3dParams, Map3dSummary};
 use crate::math::Isometry;
 use crate::mcap_io::WriterParams;
 use crate::names::GridKind;
@@ -84,6 +85,14 @@ pub struct ProcessParams {
     pub writer: WriterParams,
     /// Where to write PNGs, if anywhere.
     pub png_dir: Option<PathBuf>,
+    /// The 3D occupancy map, if one is built. Default none.
+    pub map3d: Option<Map3dParams>,
+    /// Where to write the final 3D map as an OctoMap `.bt` file, if anywhere (it needs
+    /// `map3d`).
+    pub octomap_out: Option<PathBuf>,
+    /// Where to write the voxel map cloud as a PLY or PCD file (by its extension), if
+    /// anywhere: every point `/scanmap/map_points` carries.
+    pub map_out: Option<PathBuf>,
     /// Where to write the trajectory, a line per mapped scan, if anywhere.
     pub trajectory_out: Option<PathBuf>,
     /// The trajectory file's layout. Default TUM.
@@ -95,6 +104,13 @@ impl ProcessParams {
     /// its voxels are left behind: half the grid extent, the reach of the scan grids.
     pub fn voxel_range(&self) -> f64 {
         0.5 * self.mapper.extent
+    }
+
+    /// The 3D map's parameters, if one is built: `map3d`, or its defaults when only
+    /// `octomap_out` asks for it.
+    pub fn map3d_params(&self) -> Option<Map3dParams> {
+        self.map3d
+            .or_else(|| self.octomap_out.as_ref().map(|_| Map3dParams::default()))
     }
 }
 
@@ -115,6 +131,9 @@ impl Default for ProcessParams {
             tf_wait_ns: 500_000_000,
             writer: WriterParams::default(),
             png_dir: None,
+            map3d: None,
+            octomap_out: None,
+            map_out: None,
             trajectory_out: None,
             trajectory_format: TrajectoryFormat::Tum,
         }
@@ -152,6 +171,8 @@ pub struct ProcessSummary {
     /// What loop closure did, when it ran.
     #[serde(flatten)]
     pub loops: Option<LoopSummary>,
+    /// What the 3D map holds, when one was built.
+    pub map3d: Option<Map3dSummary>,
     /// Grid method.
     pub method: Method,
     /// Clouds on the cloud topic.
@@ -223,6 +244,18 @@ pub trait Observer {
     ) -> Result<()>;
     /// An increment of the voxel map cloud.
     fn map_points(&mut self, index: usize, stamp_ns: u64, points: &[Point]) -> Result<()>;
+    /// The occupied voxels of the 3D map so far (their centres, world frame, and edge in m),
+    /// at the map's cadence.
+    fn voxels(
+        &mut self,
+        index: usize,
+        stamp_ns: u64,
+        centres: &[[f64; 3]],
+        size: f64,
+    ) -> Result<()> {
+        let _ = (index, stamp_ns, centres, size);
+        Ok(())
+    }
     /// The accepted loop closures, a line each between the two places (world frame), once
     /// after the last scan.
     fn loop_closures(&mut self, stamp_ns: u64, lines: &[[[f64; 3]; 2]]) -> Result<()> {

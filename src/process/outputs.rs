@@ -7,12 +7,15 @@ use std::path::PathBuf;
 use super::Observer;
 use super::odometry_poses::Matched;
 use super::pictures::PictureDir;
+use crate::cloud_file::CloudWriter;
 use crate::error::Result;
 use crate::grid::mapper::{Mapper, ScanGrids};
 use crate::grid::{Bands, GridWindow};
+use crate::map3d::Map3d;
 use crate::math::Isometry;
 use crate::mcap_io::LogWriter;
 use crate::names::{self, GridKind};
+use crate::octomap;
 use crate::png::TopView;
 use crate::pointcloud::{self, Point};
 use crate::profile::Profile;
@@ -20,7 +23,7 @@ use crate::ros2::markers::{
     ColorRGBA, LINE_LIST, Marker, MarkerArray, Ros1Marker, Ros1MarkerArray,
 };
 use crate::ros2::{
-    self, Header, OccupancyGrid, Odometry, Path as PathMsg, PointCloud2, PoseStamped,
+    self, Header, OccupancyGrid, Octomap, Odometry, Path as PathMsg, PointCloud2, PoseStamped,
     PoseWithCovariance, TFMessage, Time, TransformStamped, Twist, TwistWithCovariance,
 };
 
@@ -111,6 +114,8 @@ struct Channels {
     map_points: u16,
     /// Odometry and its TF, once a scan is posed by scan matching.
     odometry: Option<(u16, u16)>,
+    /// The 3D map, once published.
+    octomap: Option<u16>,
 }
 
 /// The added topics of the log being written, and who else sees what goes on them.
@@ -119,6 +124,8 @@ pub(super) struct Outputs<'p> {
     channels: Channels,
     pictures: Option<PictureDir>,
     top_view: Option<TopView>,
+    /// `--map-out`: every voxel map point, as a PLY or PCD file.
+    map_file: Option<CloudWriter>,
     pub observer: Option<&'p mut dyn Observer>,
     /// Messages added so far.
     pub added: u64,
@@ -153,6 +160,7 @@ impl<'p> Outputs<'p> {
             trajectory: log.add_channel::<PathMsg>(names::TRAJECTORY_TOPIC)?,
             map_points: log.add_channel::<PointCloud2>(names::MAP_POINTS_TOPIC)?,
             odometry: None,
+            octomap: None,
         };
         let top_view = pictures.as_ref().map(|_| TopView::new(resolution));
         Ok(Outputs {
@@ -160,10 +168,21 @@ impl<'p> Outputs<'p> {
             channels,
             pictures,
             top_view,
+            map_file: None,
             observer,
             added: 0,
             tf_topic: names::TF_TOPIC,
         })
+    }
+
+    /// Writes every voxel map point into `file` too.
+    pub fn write_map_file(&mut self, file: CloudWriter) {
+        self.map_file = Some(file);
+    }
+
+    /// Puts the map file, if any, in place, its points in `world`.
+    pub fn finish_map_file(&mut self, world: &str) -> Result<()> {
+        self.map_file.take().map_or(Ok(()), |f| f.finish(world))
     }
 
     /// Puts scan matching's TF on [`names::SCANMAP_TF_TOPIC`]: the input has `/tf` of its own.
@@ -217,6 +236,42 @@ impl<'p> Outputs<'p> {
         self.log.write_message(tf, at.log_time, &transform)?;
         self.added += 2;
         Ok(())
+    }
+
+    /// Publishes the 3D map on `/scanmap/octomap` as a binary OctoMap tree at the time of scan
+    /// `at`, and shows its occupied voxels to the observer. Returns the tree.
+    pub fn octomap(&mut self, at: &ScanTime, world: &str, map: &Map3d) -> Result<octomap::Stream> {
+        if let Some(observer) = self.observer.as_deref_mut() {
+            let voxel = map.params().voxel;
+            observer.voxels(
+                at.index,
+                at.stamp.to_nanos(),
+                &map.occupied_centres(),
+                voxel,
+            )?;
+        }
+        let mut stream = map.stream();
+        let message = Octomap {
+            header: Header {
+                stamp: at.stamp,
+                frame_id: world.to_string(),
+            },
+            binary: true,
+            id: octomap::TREE_ID.to_string(),
+            resolution: stream.resolution,
+            data: std::mem::take(&mut stream.data),
+        };
+        let id = match self.channels.octomap {
+            Some(id) => id,
+            None => *self
+                .channels
+                .octomap
+                .insert(self.log.add_channel::<Octomap>(names::OCTOMAP_TOPIC)?),
+        };
+        self.log.write_message(id, at.log_time, &message)?;
+        stream.data = message.data;
+        self.added += 1;
+        Ok(stream)
     }
 
     /// Writes the accepted loop closures on `/scanmap/loop_closures`, a line each between the
@@ -321,6 +376,9 @@ impl<'p> Outputs<'p> {
     pub fn map_points(&mut self, at: &ScanTime, world: &str, points: &[Point]) -> Result<()> {
         if let Some(view) = &mut self.top_view {
             view.add(points);
+        }
+        if let Some(file) = &mut self.map_file {
+            file.add(points)?;
         }
         if let Some(observer) = self.observer.as_deref_mut() {
             observer.map_points(at.index, at.stamp.to_nanos(), points)?;

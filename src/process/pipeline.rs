@@ -21,12 +21,15 @@ use super::voxel_worker::{VoxelParams, VoxelWorker};
 
 mod finish;
 use super::{Event, Observer, ProcessParams, ProcessSummary};
+use crate::cloud_file::CloudWriter;
 use crate::error::{Error, Result};
 use crate::grid::mapper::Mapper;
 use crate::input;
+use crate::map3d::Map3d;
 use crate::math::Isometry;
 use crate::mcap_io::{InputMessage, LogEvent, LogWriter, WriterParams};
 use crate::names;
+use crate::octomap::Stream;
 use crate::output::{AtomicFile, Writeback};
 use crate::profile::Profile;
 use crate::ros2::{Header, PoseStamped};
@@ -90,6 +93,8 @@ pub(super) struct Run<'p> {
     in_flight: VecDeque<InFlight>,
     buffers: Buffers,
     mapper: Mapper,
+    /// The 3D occupancy map, when one is built.
+    map3d: Option<Map3d>,
     voxels: VoxelWorker,
     trajectory: Vec<PoseStamped>,
     counts: Counts,
@@ -99,6 +104,8 @@ pub(super) struct Run<'p> {
     last_scan: Option<ScanTime>,
     /// `--trajectory-out`, written a scan at a time and put in place after the log.
     trajectory_out: Option<(AtomicFile, BufWriter<Writeback>)>,
+    /// `--octomap-out`, written after the log.
+    octomap_out: Option<AtomicFile>,
     /// Whether the outputs are written (not in a first pass).
     writing: bool,
     /// In a first pass, the writer beside it, until a loop closes.
@@ -135,6 +142,11 @@ impl<'p> Run<'p> {
             }
             None => None,
         };
+        let octomap_out = params
+            .octomap_out
+            .as_deref()
+            .map(AtomicFile::create)
+            .transpose()?;
         // The output keeps the input's profile: its new topics are in the same encoding.
         let writer = WriterParams {
             profile: Profile::of(reader.summary()),
@@ -148,6 +160,9 @@ impl<'p> Run<'p> {
         let mut out = Outputs::new(log, &params.mapper.windows, pictures, resolution, observer)?;
         if input_has_tf(reader.summary()) {
             out.keep_off_tf();
+        }
+        if let Some(path) = &params.map_out {
+            out.write_map_file(CloudWriter::create(path)?);
         }
         for w in &warnings {
             events(Event::Warning(w));
@@ -192,6 +207,7 @@ impl<'p> Run<'p> {
             in_flight: VecDeque::new(),
             buffers: Buffers::default(),
             mapper: Mapper::new(params.mapper.clone()),
+            map3d: params.map3d_params().map(Map3d::new),
             voxels: VoxelWorker::new(VoxelParams {
                 size: params.voxel,
                 range: params.voxel_range(),
@@ -204,6 +220,7 @@ impl<'p> Run<'p> {
             map_published_at: 0,
             last_scan: None,
             trajectory_out,
+            octomap_out,
         })
     }
 
@@ -405,8 +422,17 @@ impl<'p> Run<'p> {
             scan: self.counts.scans + self.in_flight.len() + 1,
             keep: self.out.observer.is_some(),
         };
+        let map3d = self.map3d.as_ref().map(|m| *m.params());
         rayon::spawn(move || {
-            let prepared = prepare(cloud, world_from_sensor, &frame, &mapper, encoding, voxels);
+            let prepared = prepare(
+                cloud,
+                world_from_sensor,
+                &frame,
+                &mapper,
+                map3d,
+                encoding,
+                voxels,
+            );
             let _ = sender.send(prepared);
         });
         self.in_flight.push_back(InFlight {
@@ -448,6 +474,9 @@ impl<'p> Run<'p> {
         self.counts.points += prepared.count as u64;
         // On this thread: a join would queue behind the pool's work on later scans.
         let grids = self.mapper.add(prepared.observation);
+        if let (Some(map3d), Some(seen)) = (&mut self.map3d, &prepared.observation3d) {
+            map3d.add(seen);
+        }
         if let Some((file, writer)) = &mut self.trajectory_out {
             let line = [(scan.at.stamp.to_nanos(), scan.world_from_sensor)];
             trajectory::write(writer, self.params.trajectory_format, &line)
@@ -493,10 +522,15 @@ impl<'p> Run<'p> {
         Ok(())
     }
 
-    /// Publishes the map and the trajectory so far at the time of scan `at`.
-    fn publish_map(&mut self, at: &ScanTime, world: &str) -> Result<()> {
+    /// Publishes the map and the trajectory so far at the time of scan `at`; returns the 3D
+    /// map's tree, if one is built.
+    fn publish_map(&mut self, at: &ScanTime, world: &str) -> Result<Option<Stream>> {
         self.map_published_at = self.counts.scans;
-        self.out.map(at, world, &self.mapper, &self.trajectory)
+        self.out.map(at, world, &self.mapper, &self.trajectory)?;
+        self.map3d
+            .as_ref()
+            .map(|map3d| self.out.octomap(at, world, map3d))
+            .transpose()
     }
 
     fn voxels_stopped(&self) -> Error {

@@ -5,6 +5,7 @@
 use super::voxel_worker::VoxelFeed;
 use crate::error::Result;
 use crate::grid::mapper::{self, MapperParams, Observation};
+use crate::map3d::{self, Map3dParams, Observation3d};
 use crate::math::{Isometry, Point3};
 use crate::pointcloud::{self, Point};
 use crate::profile::Profile;
@@ -60,6 +61,8 @@ pub(super) struct Prepared {
     /// How many there are.
     pub count: usize,
     pub observation: Observation,
+    /// Its own evidence for the 3D map, when there is one.
+    pub observation3d: Option<Observation3d>,
     pub registered: Result<Vec<u8>>,
     /// The CRC of `registered`, if the log stores it uncompressed (see
     /// [`crate::mcap_io::LogWriter::write_owned`]).
@@ -82,13 +85,14 @@ pub(super) struct Encoding {
     pub hash: bool,
 }
 
-/// Registers `cloud` with `world_from_sensor`, encodes it, observes it for the grids, and
-/// hands its points on to the voxel map.
+/// Registers `cloud` with `world_from_sensor`, encodes it, observes it for the grids (and the
+/// 3D map, with `map3d`), and hands its points on to the voxel map.
 pub(super) fn prepare(
     cloud: Pending,
     world_from_sensor: Isometry,
     world: &str,
     mapper: &MapperParams,
+    map3d: Option<Map3dParams>,
     encoding: Encoding,
     voxels: ToVoxels,
 ) -> Prepared {
@@ -101,6 +105,7 @@ pub(super) fn prepare(
     register(&mut points, &world_from_sensor);
     let sensor = Point3::from(world_from_sensor.translation.vector);
     let observation = mapper::observe(mapper, &points, &sensor);
+    let observation3d = map3d.map(|p| map3d::observe(&points, &sensor, p.voxel, p.max_range));
     let message = pointcloud::xyzi_cloud(&points, world, cloud.stamp);
     bytes.clear();
     bytes.reserve_exact(points.len() * 16 + 256);
@@ -120,6 +125,7 @@ pub(super) fn prepare(
         points: kept,
         count,
         observation,
+        observation3d,
         registered,
         registered_crc,
     }

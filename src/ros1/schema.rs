@@ -61,6 +61,10 @@ const MSG_TEXTS: &[(&str, &str)] = &[
     ),
     ("nav_msgs/Path", include_str!("msg/nav_msgs/Path.msg")),
     (
+        "octomap_msgs/Octomap",
+        include_str!("msg/octomap_msgs/Octomap.msg"),
+    ),
+    (
         "sensor_msgs/PointCloud2",
         include_str!("msg/sensor_msgs/PointCloud2.msg"),
     ),
@@ -251,6 +255,7 @@ mod tests {
                 "visualization_msgs/MarkerArray",
                 "d155b9ce5188fbaf89745847fd5882d7",
             ),
+            ("octomap_msgs/Octomap", "9a45536b45c5e409cd49f04bb2d9999f"),
         ] {
             assert_eq!(md5sum(name).as_deref(), Some(sum), "{name}");
         }

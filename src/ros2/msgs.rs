@@ -180,6 +180,19 @@ pub struct OccupancyGrid {
     pub data: Vec<i8>,
 }
 
+/// `octomap_msgs/Octomap`: an OctoMap tree, `data` its binary stream (see
+/// [`crate::octomap`]) when `binary` is set, as `octomap_server` publishes it.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Octomap {
+    pub header: Header,
+    pub binary: bool,
+    pub id: String,
+    pub resolution: f64,
+    /// The `int8[]` stream, byte for byte.
+    #[serde(with = "serde_bytes")]
+    pub data: Vec<u8>,
+}
+
 /// `nav_msgs/Path`.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct Path {
@@ -287,6 +300,9 @@ impl RosMessage for Odometry {
 }
 impl RosMessage for NavSatFix {
     const TYPE_NAME: &'static str = "sensor_msgs/msg/NavSatFix";
+}
+impl RosMessage for Octomap {
+    const TYPE_NAME: &'static str = "octomap_msgs/msg/Octomap";
 }
 impl RosMessage for Imu {
     const TYPE_NAME: &'static str = "sensor_msgs/msg/Imu";

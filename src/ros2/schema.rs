@@ -67,6 +67,10 @@ const MSG_TEXTS: &[(&str, &str)] = &[
     ),
     ("nav_msgs/Path", include_str!("msg/nav_msgs/msg/Path.msg")),
     (
+        "octomap_msgs/Octomap",
+        include_str!("msg/octomap_msgs/msg/Octomap.msg"),
+    ),
+    (
         "sensor_msgs/Imu",
         include_str!("msg/sensor_msgs/msg/Imu.msg"),
     ),

@@ -27,6 +27,9 @@ pub const LOOP_CLOSURES: &str = "world/loop_closures";
 pub const GRIDS: &str = "world/grid";
 /// The voxel map cloud, one child entity per increment.
 pub const MAP_POINTS: &str = "world/map_points";
+/// The 3D map's occupied voxels (`/scanmap/octomap`, or the map `process --rerun` builds),
+/// the latest map only.
+pub const VOXELS: &str = "world/voxels";
 /// The cumulative map as an image, north up, for the 2D view.
 pub const MAP_IMAGE: &str = "map";
 /// Frames and fixed transforms, as text.

@@ -47,11 +47,22 @@ impl std::str::FromStr for Sink {
 }
 
 /// What the logger shows.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct LoggerParams {
     /// Show at most this many points of each scan (evenly spaced); default all. Only the display
     /// is decimated, never an MCAP output.
     pub max_points: Option<usize>,
+    /// Show the 3D map's occupied voxels. Default on.
+    pub voxels: bool,
+}
+
+impl Default for LoggerParams {
+    fn default() -> Self {
+        LoggerParams {
+            max_points: None,
+            voxels: true,
+        }
+    }
 }
 
 /// A Rerun recording of a drive: scans, poses, the path, grids and the voxel map on the `scan`
@@ -350,6 +361,28 @@ impl SceneLogger {
                 MAP_POINT_RADIUS,
             ),
         )
+    }
+
+    /// Logs the 3D map's occupied voxels (their centres, and their edge in m) at scan `index`,
+    /// as points as wide as a voxel coloured by height: each map replaces the one before.
+    pub fn voxels(
+        &mut self,
+        index: usize,
+        stamp_ns: u64,
+        centres: &[[f64; 3]],
+        size: f64,
+    ) -> Result<()> {
+        if !self.params.voxels {
+            return Ok(());
+        }
+        self.at(index, stamp_ns);
+        let base = self.ground.unwrap_or(0.0) + 1.7;
+        let points: Vec<Point> = centres
+            .iter()
+            .map(|c| [c[0] as f32, c[1] as f32, c[2] as f32, 0.0])
+            .collect();
+        let colour = |p: &Point| height_colour(p[2] - base);
+        self.log(VOXELS, &cloud(points.iter(), colour, 0.5 * size as f32))
     }
 
     /// Logs the accepted loop closures (a line each between the two places) at the last scan

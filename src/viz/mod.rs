@@ -45,6 +45,16 @@ impl crate::process::Observer for SceneLogger {
         SceneLogger::map_points(self, index, stamp_ns, points)
     }
 
+    fn voxels(
+        &mut self,
+        index: usize,
+        stamp_ns: u64,
+        centres: &[[f64; 3]],
+        size: f64,
+    ) -> Result<()> {
+        SceneLogger::voxels(self, index, stamp_ns, centres, size)
+    }
+
     fn loop_closures(&mut self, stamp_ns: u64, lines: &[[[f64; 3]; 2]]) -> Result<()> {
         let last = self.scans.saturating_sub(1);
         SceneLogger::loop_closures(self, last, stamp_ns, lines)

@@ -15,6 +15,7 @@ use crate::grid::GridWindow;
 use crate::input;
 use crate::mcap_io::{InputMessage, LogEvent};
 use crate::names::{self, GridKind};
+use crate::octomap;
 use crate::register::register;
 use crate::ros1;
 use crate::ros2::markers::{MarkerArray, Ros1MarkerArray};
@@ -248,6 +249,22 @@ pub fn view(
             && let Some(points) = cloud_points(&message, &mut |m| note(m, &mut warnings))
         {
             logger.map_points(latest.0, latest.1, &points)?;
+        } else if topic == names::OCTOMAP_TOPIC && params.logger.voxels {
+            let tree =
+                input::decode::<ros2::Octomap>(&message, ros2::Octomap::TYPE_NAME).and_then(|m| {
+                    let what = format!("{topic} at log time {}", message.log_time);
+                    octomap::read_data(&m.data, m.resolution, what.as_ref(), 0)
+                });
+            match tree {
+                Ok(tree) => {
+                    let (occupied, _) = tree.voxel_centres();
+                    logger.voxels(latest.0, latest.1, &occupied, tree.resolution())?;
+                }
+                Err(e) => note(
+                    format!("{topic} at log time {}: skipped: {e}", message.log_time),
+                    &mut warnings,
+                ),
+            }
         } else if topic == names::LOOP_CLOSURES_TOPIC {
             match closure_lines(&message) {
                 Ok(lines) => logger.loop_closures(latest.0, latest.1, &lines)?,

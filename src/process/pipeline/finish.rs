@@ -79,12 +79,17 @@ impl Run<'_> {
         }
         let world = self.poses.world_name().to_string();
         if let Some(at) = self.last_scan.take() {
+            let mut tree = None;
             if self.map_published_at != self.counts.scans {
-                self.publish_map(&at, &world)?;
+                tree = self.publish_map(&at, &world)?;
             }
             let rest = self.voxels.points().map_err(|_| self.voxels_stopped())?;
             self.out.map_points(&at, &world, &rest)?;
             self.out.final_pictures(self.mapper.map())?;
+            if let (Some(file), Some(map3d)) = (self.octomap_out.take(), &self.map3d) {
+                tree.unwrap_or_else(|| map3d.stream()).commit_bt(file)?;
+            }
+            self.out.finish_map_file(&world)?;
             if !self.closure_lines.is_empty() {
                 self.out.loop_closures(&at, &world, &self.closure_lines)?;
             }
@@ -133,6 +138,7 @@ impl Run<'_> {
                     scans_per_s: c.scans as f64 / secs.max(1e-9),
                 }),
             loops: None,
+            map3d: self.map3d.as_ref().map(|m| m.summary()),
             method: self.params.mapper.method,
             clouds: c.clouds,
             scans: c.scans,
