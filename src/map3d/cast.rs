@@ -136,23 +136,44 @@ fn walk(s: [f64; 3], e: [f64; 3], stride: [i64; 3], start: i64, mut visit: impl 
             left[a] = 0;
         }
     }
+    // In registers, with selects for the axis: the order of the steps is unpredictable.
+    let [mut t0, mut t1, mut t2] = t_max;
+    let [mut l0, mut l1, mut l2] = left;
     let mut at = start;
     for _ in 0..left[0] + left[1] + left[2] {
         visit(at);
         // The axis whose boundary comes first, among those with boundaries left to cross
-        // (axes done are at infinity): selects, not branches, as the order is unpredictable.
-        let first01 = usize::from(t_max[1] < t_max[0]);
-        let axis = if t_max[2] < t_max[0].min(t_max[1]) {
-            2
-        } else {
-            first01
-        };
-        at += delta[axis];
-        left[axis] -= 1;
-        t_max[axis] = if left[axis] == 0 {
+        // (axes done are at infinity).
+        let first1 = t1 < t0;
+        let s2 = t2 < t0.min(t1);
+        let s1 = !s2 && first1;
+        let s0 = !s2 && !first1;
+        at += if s0 { delta[0] } else { 0 }
+            + if s1 { delta[1] } else { 0 }
+            + if s2 { delta[2] } else { 0 };
+        l0 -= i64::from(s0);
+        l1 -= i64::from(s1);
+        l2 -= i64::from(s2);
+        t0 = if l0 == 0 {
             f64::INFINITY
+        } else if s0 {
+            t0 + t_delta[0]
         } else {
-            t_max[axis] + t_delta[axis]
+            t0
+        };
+        t1 = if l1 == 0 {
+            f64::INFINITY
+        } else if s1 {
+            t1 + t_delta[1]
+        } else {
+            t1
+        };
+        t2 = if l2 == 0 {
+            f64::INFINITY
+        } else if s2 {
+            t2 + t_delta[2]
+        } else {
+            t2
         };
     }
 }
