@@ -166,15 +166,13 @@ fn bad_3d_flags_are_errors_before_any_work() {
     let dir = tempfile::tempdir().unwrap();
     let (_, log) = converted(dir.path(), "in", (2, 8, 200), &[]);
     let out = dir.path().join("out.mcap");
+    let process = |extra: &[&str]| {
+        let mut args = vec!["process", s(&log), "-o", s(&out)];
+        args.extend_from_slice(extra);
+        run_err(&args)
+    };
     let missing = dir.path().join("no/such/map.bt");
-    let err = run_err(&[
-        "process",
-        s(&log),
-        "-o",
-        s(&out),
-        "--octomap-out",
-        s(&missing),
-    ]);
+    let err = process(&["--octomap-out", s(&missing)]);
     assert!(
         err.contains(s(&missing)) && err.contains("does not exist"),
         "{err}"
@@ -182,7 +180,7 @@ fn bad_3d_flags_are_errors_before_any_work() {
     assert!(!out.exists(), "nothing written");
     for bad in ["0", "-0.2", "1e9", "NaN", "0.001"] {
         let flag = format!("--voxel-3d={bad}");
-        let err = run_err(&["process", s(&log), "-o", s(&out), &flag]);
+        let err = process(&[&flag]);
         assert!(
             err.contains("--voxel-3d must be between 0.01 and 10 metres"),
             "{bad}: {err}"
@@ -191,14 +189,7 @@ fn bad_3d_flags_are_errors_before_any_work() {
     // A map that cannot take the place of what is there: the same, and no half-written file.
     let taken = dir.path().join("taken.bt");
     std::fs::create_dir(&taken).unwrap();
-    let err = run_err(&[
-        "process",
-        s(&log),
-        "-o",
-        s(&out),
-        "--octomap-out",
-        s(&taken),
-    ]);
+    let err = process(&["--octomap-out", s(&taken)]);
     assert!(
         err.contains(s(&taken)) && err.contains("is a folder"),
         "{err}"
