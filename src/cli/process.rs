@@ -176,7 +176,8 @@ impl ProcessArgs {
                 voxel,
                 ..Map3dParams::default()
             }),
-            None => (self.map_3d || self.octomap_out.is_some()).then(Map3dParams::default),
+            // --octomap-out implies the map: ProcessParams::map3d_params.
+            None => self.map_3d.then(Map3dParams::default),
         };
         Ok(ProcessParams {
             cloud_topic: self.cloud_topic.clone(),

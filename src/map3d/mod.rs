@@ -41,6 +41,17 @@ pub struct Map3dParams {
     pub logodds: LogOddsParams,
 }
 
+impl Map3dParams {
+    /// Observes one scan with these parameters (see [`observe`]).
+    pub fn observe(
+        &self,
+        points: &[crate::pointcloud::Point],
+        sensor: &crate::math::Point3<f64>,
+    ) -> Observation3d {
+        observe(points, sensor, self.voxel, self.max_range)
+    }
+}
+
 impl Default for Map3dParams {
     fn default() -> Self {
         Map3dParams {
@@ -89,15 +100,6 @@ impl Map3d {
     /// The parameters it was made with.
     pub fn params(&self) -> &Map3dParams {
         &self.params
-    }
-
-    /// Observes one scan with this map's parameters (see [`observe`]).
-    pub fn observe(
-        &self,
-        points: &[crate::pointcloud::Point],
-        sensor: &crate::math::Point3<f64>,
-    ) -> Observation3d {
-        observe(points, sensor, self.params.voxel, self.params.max_range)
     }
 
     /// Adds one scan: a hit on each voxel a return ended in, a miss on each other voxel a ray
@@ -197,7 +199,7 @@ mod tests {
                     [r * a.cos(), r * a.sin(), (i % 11) as f32 * 0.3 - 0.05, 0.0]
                 })
                 .collect();
-            let obs = map.observe(&points, &sensor);
+            let obs = map.params().observe(&points, &sensor);
             map.add(&obs);
         }
         let tree = map.to_octree();
@@ -205,7 +207,9 @@ mod tests {
         assert_eq!(tree, voxel_by_voxel(&map));
         // Scans far off leave these bricks idle: compressed, they are the same voxels.
         let hot = map.summary();
-        let far = map.observe(&[[500.0, 0.0, 1.0, 0.0]], &Point3::new(499.0, 0.0, 1.0));
+        let far = map
+            .params()
+            .observe(&[[500.0, 0.0, 1.0, 0.0]], &Point3::new(499.0, 0.0, 1.0));
         for _ in 0..70 {
             map.add(&far);
         }
@@ -216,7 +220,9 @@ mod tests {
         assert_eq!(far_tree, voxel_by_voxel(&map));
         // A ray through a compressed brick thaws it, and counts as it would have.
         let mut again = map.clone();
-        let obs = map.observe(&[[3.0, 0.0, 0.1, 0.0]], &Point3::new(0.3, -0.2, 1.7));
+        let obs = map
+            .params()
+            .observe(&[[3.0, 0.0, 0.1, 0.0]], &Point3::new(0.3, -0.2, 1.7));
         again.add(&obs);
         assert_ne!(again.to_octree(), far_tree);
         assert_eq!(again.to_octree(), voxel_by_voxel(&again));
@@ -230,7 +236,9 @@ mod tests {
         });
         let sensor = Point3::new(0.5, 0.5, 0.5);
         // One scan: a return at voxel 3, and a longer ray through it.
-        let obs = map.observe(&[[3.5, 0.5, 0.5, 0.0], [6.5, 0.5, 0.5, 0.0]], &sensor);
+        let obs = map
+            .params()
+            .observe(&[[3.5, 0.5, 0.5, 0.0], [6.5, 0.5, 0.5, 0.0]], &sensor);
         map.add(&obs);
         let occupied = |m: &Map3d| {
             let mut v = Vec::new();
@@ -245,7 +253,7 @@ mod tests {
         assert_eq!(occupied(&map), [3, 6]);
         assert_eq!(map.summary().free + map.summary().occupied, 7);
         // Three scans of the long ray alone clear voxel 3 (0.85 − 3 × 0.41 < 0).
-        let obs = map.observe(&[[6.5, 0.5, 0.5, 0.0]], &sensor);
+        let obs = map.params().observe(&[[6.5, 0.5, 0.5, 0.0]], &sensor);
         for _ in 0..3 {
             map.add(&obs);
         }

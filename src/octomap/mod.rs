@@ -45,21 +45,26 @@ pub fn read_tree(path: &Path) -> Result<OcTree> {
             crate::names::OCTOMAP_TOPIC
         ),
     })?;
+    tree_of(&message, path)
+}
+
+/// The tree an `octomap_msgs/Octomap` carries: only binary `OcTree`s of a positive
+/// resolution are read. `what` names the message in errors.
+pub fn tree_of(message: &Octomap, what: &Path) -> Result<OcTree> {
     if !(message.resolution.is_finite() && message.resolution > 0.0) {
         return Err(Error::Log {
-            path: path.to_path_buf(),
+            path: what.to_path_buf(),
             message: format!(
-                "the last octomap's resolution {} is not positive",
+                "the octomap's resolution {} is not positive",
                 message.resolution
             ),
         });
     }
     if !message.binary || message.id != TREE_ID {
         return Err(Error::Log {
-            path: path.to_path_buf(),
+            path: what.to_path_buf(),
             message: format!(
-                "the last {} message holds a tree of type {:?}{}; only binary {TREE_ID} trees are read",
-                crate::names::OCTOMAP_TOPIC,
+                "the message holds a tree of type {:?}{}; only binary {TREE_ID} trees are read",
                 message.id,
                 if message.binary {
                     ""
@@ -69,5 +74,5 @@ pub fn read_tree(path: &Path) -> Result<OcTree> {
             ),
         });
     }
-    read_data(&message.data, message.resolution, path, 0)
+    read_data(&message.data, message.resolution, what, 0)
 }

@@ -156,24 +156,24 @@ impl OcTree {
     /// The centres of every occupied and every free voxel, pruned leaves expanded to the
     /// voxels they stand for.
     pub fn voxel_centres(&self) -> (Vec<[f64; 3]>, Vec<[f64; 3]>) {
-        let (mut occupied, mut free) = (Vec::new(), Vec::new());
-        for leaf in self.leaves() {
+        (self.centres(true), self.centres(false))
+    }
+
+    /// The centres of every occupied (or every free) voxel, pruned leaves expanded.
+    pub fn centres(&self, occupied: bool) -> Vec<[f64; 3]> {
+        let mut out = Vec::new();
+        for leaf in self.leaves().into_iter().filter(|l| l.occupied == occupied) {
             let n = (leaf.size / self.resolution).round() as usize;
             let first = leaf
                 .centre
                 .map(|c| c - 0.5 * leaf.size + 0.5 * self.resolution);
-            let out = if leaf.occupied {
-                &mut occupied
-            } else {
-                &mut free
-            };
             out.reserve(n * n * n);
             for k in 0..n * n * n {
                 let at = [k % n, (k / n) % n, k / (n * n)];
                 out.push([0, 1, 2].map(|a| first[a] + at[a] as f64 * self.resolution));
             }
         }
-        (occupied, free)
+        out
     }
 
     fn collect(&self, node: &Node, depth: u32, key: [u32; 3], out: &mut Vec<Leaf>) {

@@ -5,7 +5,7 @@
 use super::voxel_worker::VoxelFeed;
 use crate::error::Result;
 use crate::grid::mapper::{self, MapperParams, Observation};
-use crate::map3d::{self, Map3dParams, Observation3d};
+use crate::map3d::{Map3dParams, Observation3d};
 use crate::math::{Isometry, Point3};
 use crate::pointcloud::{self, Point};
 use crate::profile::Profile;
@@ -105,7 +105,7 @@ pub(super) fn prepare(
     register(&mut points, &world_from_sensor);
     let sensor = Point3::from(world_from_sensor.translation.vector);
     let observation = mapper::observe(mapper, &points, &sensor);
-    let observation3d = map3d.map(|p| map3d::observe(&points, &sensor, p.voxel, p.max_range));
+    let observation3d = map3d.map(|p| p.observe(&points, &sensor));
     let message = pointcloud::xyzi_cloud(&points, world, cloud.stamp);
     bytes.clear();
     bytes.reserve_exact(points.len() * 16 + 256);

@@ -253,11 +253,11 @@ pub fn view(
             let tree =
                 input::decode::<ros2::Octomap>(&message, ros2::Octomap::TYPE_NAME).and_then(|m| {
                     let what = format!("{topic} at log time {}", message.log_time);
-                    octomap::read_data(&m.data, m.resolution, what.as_ref(), 0)
+                    octomap::tree_of(&m, what.as_ref())
                 });
             match tree {
                 Ok(tree) => {
-                    let (occupied, _) = tree.voxel_centres();
+                    let occupied = tree.centres(true);
                     logger.voxels(latest.0, latest.1, &occupied, tree.resolution())?;
                 }
                 Err(e) => note(
