@@ -23,19 +23,37 @@ pub fn existing_parent(destination: &Path) -> Result<PathBuf> {
 }
 
 /// A file being written; [`AtomicFile::commit`] puts it in place, dropping it removes it.
+///
+/// A destination that is a symlink is its target: the file replaces the target, in the
+/// target's folder, and the link stays. A destination that is not a regular file (a device,
+/// a FIFO, a socket) cannot be replaced by one: it is written directly, in order, and
+/// [`AtomicFile::is_direct`] tells the callers whose writes cannot be taken back.
 #[derive(Debug)]
 pub struct AtomicFile {
-    temp: tempfile::NamedTempFile,
+    kind: Kind,
     destination: PathBuf,
+}
+
+#[derive(Debug)]
+enum Kind {
+    /// A temporary file beside the destination, renamed over it on commit.
+    Temp(tempfile::NamedTempFile),
+    /// The destination itself, a device, a FIFO or a socket; `block` for a block device,
+    /// which is flushed to its medium on commit.
+    Direct { file: File, block: bool },
 }
 
 impl AtomicFile {
     /// Starts writing `destination`. Fails if its folder does not exist, or it is a folder.
     pub fn create(destination: &Path) -> Result<AtomicFile> {
-        let parent = existing_parent(destination)?;
+        let destination = resolved(destination)?;
+        if let Some(kind) = direct(&destination)? {
+            return Ok(AtomicFile { kind, destination });
+        }
+        let parent = existing_parent(&destination)?;
         if destination.is_dir() {
             return Err(Error::Output {
-                path: destination.to_path_buf(),
+                path: destination,
                 message: "is a folder; a file cannot replace it".into(),
             });
         }
@@ -52,22 +70,23 @@ impl AtomicFile {
             .tempfile_in(&parent)
             .map_err(|e| Error::io(&parent, e))?;
         Ok(AtomicFile {
-            temp,
-            destination: destination.to_path_buf(),
+            kind: Kind::Temp(temp),
+            destination,
         })
     }
 
-    /// A buffered writer over the temporary file.
+    /// A buffered writer over the file.
     pub fn writer(&self) -> Result<BufWriter<Writeback>> {
-        let file = self
-            .temp
-            .as_file()
-            .try_clone()
-            .map_err(|e| Error::io(self.temp.path(), e))?;
+        let (file, regular) = match &self.kind {
+            Kind::Temp(temp) => (temp.as_file(), true),
+            Kind::Direct { file, .. } => (file, false),
+        };
+        let file = file.try_clone().map_err(|e| Error::io(self.path(), e))?;
         Ok(BufWriter::with_capacity(
             1 << 20,
             Writeback {
                 file,
+                regular,
                 written: 0,
                 started: 0,
             },
@@ -76,7 +95,10 @@ impl AtomicFile {
 
     /// Where the file is while it is written (for writers that open it by name).
     pub fn path(&self) -> &Path {
-        self.temp.path()
+        match &self.kind {
+            Kind::Temp(temp) => temp.path(),
+            Kind::Direct { .. } => &self.destination,
+        }
     }
 
     /// Where the file will be once committed.
@@ -84,16 +106,220 @@ impl AtomicFile {
         &self.destination
     }
 
+    /// Whether the destination is written directly (a device, a FIFO, a socket): what is
+    /// written there stays, committed or not.
+    pub fn is_direct(&self) -> bool {
+        matches!(self.kind, Kind::Direct { .. })
+    }
+
+    /// A folder for scratch files of this file's writer: beside the destination, or for a
+    /// destination written directly, the system's temporary folder.
+    pub fn scratch_folder(&self) -> PathBuf {
+        match &self.kind {
+            Kind::Temp(temp) => temp
+                .path()
+                .parent()
+                .map_or_else(|| PathBuf::from("."), Path::to_path_buf),
+            Kind::Direct { .. } => std::env::temp_dir(),
+        }
+    }
+
     /// Flushes the file to disk and renames it to its destination.
     pub fn commit(self) -> Result<()> {
-        self.temp
-            .as_file()
-            .sync_all()
-            .map_err(|e| Error::io(self.temp.path(), e))?;
-        self.temp
-            .persist(&self.destination)
-            .map_err(|e| Error::io(&self.destination, e.error))?;
+        match self.kind {
+            Kind::Temp(temp) => {
+                temp.as_file()
+                    .sync_all()
+                    .map_err(|e| Error::io(temp.path(), e))?;
+                temp.persist(&self.destination)
+                    .map_err(|e| Error::io(&self.destination, e.error))?;
+            }
+            Kind::Direct { file, block } => {
+                if block {
+                    file.sync_all()
+                        .map_err(|e| Error::io(&self.destination, e))?;
+                }
+            }
+        }
         Ok(())
+    }
+}
+
+/// Whether `path` names a place that cannot be replaced by a file: a device, a FIFO or a
+/// socket (following symlinks). A path that does not exist can.
+pub fn is_special(path: &Path) -> bool {
+    special_kind(path).is_some()
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Special {
+    Device { block: bool },
+    Fifo,
+    Socket,
+}
+
+fn special_kind(path: &Path) -> Option<Special> {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::FileTypeExt;
+        let kind = std::fs::metadata(path).ok()?.file_type();
+        if kind.is_char_device() {
+            return Some(Special::Device { block: false });
+        }
+        if kind.is_block_device() {
+            return Some(Special::Device { block: true });
+        }
+        if kind.is_fifo() {
+            return Some(Special::Fifo);
+        }
+        if kind.is_socket() {
+            return Some(Special::Socket);
+        }
+    }
+    let _ = path;
+    None
+}
+
+/// `destination` opened for writing in place, when it is a device, a FIFO (this waits for a
+/// reader, as a shell's redirection does) or a socket (connected to).
+fn direct(destination: &Path) -> Result<Option<Kind>> {
+    let Some(special) = special_kind(destination) else {
+        return Ok(None);
+    };
+    let at = |e| Error::io(destination, e);
+    let file = match special {
+        #[cfg(unix)]
+        Special::Socket => {
+            let stream = std::os::unix::net::UnixStream::connect(destination).map_err(at)?;
+            File::from(std::os::fd::OwnedFd::from(stream))
+        }
+        _ => std::fs::OpenOptions::new()
+            .write(true)
+            .open(destination)
+            .map_err(at)?,
+    };
+    let block = special == Special::Device { block: true };
+    Ok(Some(Kind::Direct { file, block }))
+}
+
+/// `path` with every symlink at its end followed: the file a write to `path` should replace.
+fn resolved(path: &Path) -> Result<PathBuf> {
+    let mut path = path.to_path_buf();
+    for _ in 0..40 {
+        match std::fs::symlink_metadata(&path) {
+            Ok(m) if m.file_type().is_symlink() => {
+                let target = std::fs::read_link(&path).map_err(|e| Error::io(&path, e))?;
+                // A relative target is relative to the link's folder; join keeps an absolute one.
+                path = match path.parent() {
+                    Some(parent) => parent.join(target),
+                    None => target,
+                };
+            }
+            _ => return Ok(path),
+        }
+    }
+    Err(Error::Output {
+        path,
+        message: "too many levels of symbolic links".into(),
+    })
+}
+
+/// What a run reads, so that no output replaces it: files, known by device and inode
+/// whatever path reaches them (a symlink, a hard link), and folders no output may be
+/// written in (a ROS 2 bag's, whose files its metadata lists).
+#[derive(Debug, Default, Clone)]
+pub struct Reads {
+    /// Files read.
+    pub files: Vec<PathBuf>,
+    /// Folders read as a whole.
+    pub folders: Vec<PathBuf>,
+}
+
+impl Reads {
+    /// The files under `folder`, `depth` levels down (a dataset's scans, times and poses):
+    /// an output may be written in the folder, but replace none of them.
+    pub fn files_under(folder: &Path, depth: usize) -> Reads {
+        fn walk(folder: &Path, depth: usize, files: &mut Vec<PathBuf>) {
+            let Ok(entries) = std::fs::read_dir(folder) else {
+                return;
+            };
+            for entry in entries.flatten() {
+                let path = entry.path();
+                match entry.file_type() {
+                    Ok(t) if t.is_dir() && depth > 0 => walk(&path, depth - 1, files),
+                    Ok(t) if !t.is_dir() => files.push(path),
+                    _ => {}
+                }
+            }
+        }
+        let mut files = Vec::new();
+        walk(folder, depth, &mut files);
+        Reads {
+            files,
+            folders: Vec::new(),
+        }
+    }
+
+    /// [`refuse`](Self::refuse) for each of `outputs`.
+    pub fn refuse_all<'a>(&self, outputs: impl IntoIterator<Item = &'a Path>) -> Result<()> {
+        outputs.into_iter().try_for_each(|o| self.refuse(o))
+    }
+
+    /// Refuses `output` when it is a file read, or lies in a folder read.
+    pub fn refuse(&self, output: &Path) -> Result<()> {
+        let output = resolved(output)?;
+        if let Some(input) = self.files.iter().find(|f| same_file(f, &output)) {
+            return Err(Error::Output {
+                path: output.clone(),
+                message: format!(
+                    "is the input {} (the same file): the output would replace it; write it \
+                     elsewhere",
+                    input.display()
+                ),
+            });
+        }
+        // Where the output will be: its folder (which must exist), or itself if a folder.
+        let place = if output.is_dir() {
+            output.clone()
+        } else {
+            existing_parent(&output)?
+        };
+        let Ok(place) = place.canonicalize() else {
+            return Ok(());
+        };
+        for folder in &self.folders {
+            if folder.canonicalize().is_ok_and(|f| place.starts_with(f)) {
+                return Err(Error::Output {
+                    path: output.clone(),
+                    message: format!(
+                        "is in the input's folder {}: the output would be taken for part of \
+                         it; write it elsewhere",
+                        folder.display()
+                    ),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Whether `a` and `b` are one file (both existing), by device and inode.
+fn same_file(a: &Path, b: &Path) -> bool {
+    let (Ok(a), Ok(b)) = (std::fs::metadata(a), std::fs::metadata(b)) else {
+        return false;
+    };
+    if !a.is_file() || !b.is_file() {
+        return false;
+    }
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        a.dev() == b.dev() && a.ino() == b.ino()
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = (a, b);
+        false
     }
 }
 
@@ -102,6 +328,8 @@ impl AtomicFile {
 #[derive(Debug)]
 pub struct Writeback {
     file: File,
+    /// A regular file, whose write-back can be started early.
+    regular: bool,
     written: u64,
     started: u64,
 }
@@ -113,7 +341,7 @@ impl Write for Writeback {
     fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
         let n = self.file.write(buf)?;
         self.written += n as u64;
-        if self.written - self.started >= WRITEBACK_BYTES {
+        if self.regular && self.written - self.started >= WRITEBACK_BYTES {
             self.start_writeback();
         }
         Ok(n)

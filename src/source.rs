@@ -13,6 +13,7 @@ use std::path::Path;
 use crate::bag::{self, Bag};
 use crate::error::{Error, Result};
 use crate::mcap_io::{ChunkInfo, LogEvent, LogInfo, LogReader, log_info, summary_info};
+use crate::output::Reads;
 use crate::profile::Profile;
 use crate::ros2_bag::{self, Ros2Bag};
 
@@ -24,6 +25,31 @@ pub enum Source {
     Bag(Bag),
     /// A ROS 2 bag.
     Ros2Bag(Ros2Bag),
+}
+
+/// What opening the log at `path` reads, so that no output replaces it: the file, and where
+/// it is (or is in) a ROS 2 bag, the bag's folder and files.
+pub fn reads(path: &Path) -> Reads {
+    let folder = if path.is_dir() {
+        Some(path.to_path_buf())
+    } else {
+        let parent = match path.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p,
+            _ => Path::new("."),
+        };
+        parent
+            .join("metadata.yaml")
+            .is_file()
+            .then(|| parent.to_path_buf())
+    };
+    let mut files = vec![path.to_path_buf()];
+    if let Some(located) = folder.as_ref().and_then(|f| ros2_bag::locate(f).ok()) {
+        files.extend(located.files);
+    }
+    Reads {
+        files,
+        folders: folder.into_iter().collect(),
+    }
 }
 
 impl Source {

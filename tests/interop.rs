@@ -173,6 +173,40 @@ fn schemas_in_the_log_are_byte_identical_to_rosbag2s() {
 }
 
 #[test]
+fn every_message_definition_we_write_is_jazzys_text_byte_for_byte() {
+    let Some(shared) = shared_ros2() else { return };
+    let ours = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("src/ros2/msg");
+    let mut compared = 0;
+    let mut unreferenced = Vec::new();
+    for package in std::fs::read_dir(&ours).unwrap() {
+        let msg_dir = package.unwrap().path().join("msg");
+        for file in std::fs::read_dir(&msg_dir).unwrap() {
+            let file = file.unwrap().path();
+            let relative = file.strip_prefix(&ours).unwrap().to_path_buf();
+            let reference = shared.join("msgdefs").join(&relative);
+            if !reference.exists() {
+                unreferenced.push(relative.display().to_string());
+                continue;
+            }
+            let (a, b) = (
+                std::fs::read(&file).unwrap(),
+                std::fs::read(&reference).unwrap(),
+            );
+            assert!(
+                a == b,
+                "{} differs from {}",
+                file.display(),
+                reference.display()
+            );
+            compared += 1;
+        }
+    }
+    // CompressedImage (the pictures' topic) is the one type ../shared/ros2 has no text for.
+    assert_eq!(unreferenced, ["sensor_msgs/msg/CompressedImage.msg"]);
+    assert!(compared >= 29, "{compared} compared");
+}
+
+#[test]
 fn a_generated_30_scan_kitti_size_sequence_converts_and_decodes_with_python_and_rerun() {
     let Some(python) = python() else { return };
     let dir = tempfile::tempdir().unwrap();

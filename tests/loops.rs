@@ -367,3 +367,35 @@ fn a_pose_graph_needs_scan_matching_and_a_folder_that_exists() {
     );
     assert!(!graph.exists() && !out.exists());
 }
+
+/// The start of the aliased street, in 64 beams as the bench has it: from no motion, the
+/// second scan's fit fell 0.78 m short, and the street holds the drive's direction too loosely
+/// for the scans after it to catch up. A trial run over the start gives the second scan the
+/// motion the scans after it settle on.
+#[test]
+fn the_first_scans_of_an_aliased_street_are_where_the_truth_has_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let seq = dir.path().join("seq");
+    let synth = [
+        "--beams",
+        "64",
+        "--azimuth-steps",
+        "1000",
+        "--route",
+        "aliased",
+    ];
+    run_ok(&[&["synth", s(&seq), "--scans", "20", "-q"][..], &synth[..]].concat());
+    std::fs::remove_file(seq.join("poses.txt")).unwrap();
+    let log = dir.path().join("bare.mcap");
+    run_ok(&["convert", s(&seq), "-o", s(&log), "-q"]);
+    let truth = truth(&seq);
+    for args in [&[][..], &["--no-loop-closure"][..]] {
+        let poses = process(&log, "start", args).poses;
+        for i in 0..10 {
+            let want = truth[0].inverse() * truth[i];
+            let got = poses[0].inverse() * poses[i];
+            let off = (want.translation.vector - got.translation.vector).norm();
+            assert!(off < 0.05, "{args:?}: scan {i}: {off:.3} m from the truth");
+        }
+    }
+}

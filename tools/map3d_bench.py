@@ -41,16 +41,22 @@ def run(ratio, seq, log, scans, runs, process_s):
         plain = [BIN, "process", log, "-o", shm / "p.mcap", "-q"]
         bt = shm / "map.bt"
         with_3d = [BIN, "process", log, "-o", shm / "p3d.mcap", "-q", "--octomap-out", bt]
-        walls = {"plain": [], "3d": []}
-        for argv in (plain, with_3d):
+        bt_far = shm / "map-far.bt"
+        far = [BIN, "process", log, "-o", shm / "pfar.mcap", "-q", "--octomap-out", bt_far, "--range-3d", "0"]
+        commands = {"plain": plain, "3d": with_3d, "far": far}
+        walls = {name: [] for name in commands}
+        for argv in commands.values():
             timed(argv)
         for _ in range(runs):
-            for name, argv in (("plain", plain), ("3d", with_3d)):
+            for name, argv in commands.items():
                 for stale in shm.glob("*.mcap"):
                     stale.unlink()
                 walls[name].append(timed(argv)[0])
         _, out = timed([VENV_PYTHON, QUALITY, seq, bt, "--scans", str(scans), "--octomap"])
         quality = json.loads(out)
+        _, out = timed([VENV_PYTHON, QUALITY, seq, bt_far, "--scans", str(scans), "--octomap",
+                        "--max-range", "-1"])
+        quality_far = json.loads(out)
     finally:
         shutil.rmtree(shm, ignore_errors=True)
     plain_s, with_s = statistics.median(walls["plain"]), statistics.median(walls["3d"])
@@ -62,6 +68,14 @@ def run(ratio, seq, log, scans, runs, process_s):
          "ms_per_scan": 1000 * with_s / scans, **{k: ours[k] for k in ("occupied", "precision", "recall", "free_inside")}},
         {"command": "OctoMap insertPointCloud (pyoctomap)", "s": octomap_per_scan * scans,
          "ms_per_scan": 1000 * octomap_per_scan, **{k: theirs[k] for k in ("occupied", "precision", "recall", "free_inside")}},
+    ]
+    far_s, ours_far, theirs_far = statistics.median(walls["far"]), quality_far["ours"], quality_far["octomap"]
+    rows += [
+        {"command": "scanmap process --octomap-out --range-3d 0 (no limit)", "s": far_s,
+         "ms_per_scan": 1000 * far_s / scans, **{k: ours_far[k] for k in ("occupied", "precision", "recall", "free_inside")}},
+        {"command": "OctoMap insertPointCloud, no limit (its default)", "s": theirs_far["seconds_per_scan"] * scans,
+         "ms_per_scan": 1000 * theirs_far["seconds_per_scan"],
+         **{k: theirs_far[k] for k in ("occupied", "precision", "recall", "free_inside")}},
     ]
     value = octomap_per_scan / (process_s / scans)
     ratio("OctoMap per scan / process per scan", value, "≥ 20", value >= 20)
@@ -77,6 +91,12 @@ def run(ratio, seq, log, scans, runs, process_s):
           ours["recall"] >= theirs["recall"])
     ratio("3D map free voxels inside solids", ours["free_inside"], "≤ 0.01", ours["free_inside"] <= 0.01)
     ratio("3D map voxels agreeing with OctoMap's", quality["agreement"], "", True)
+    value = theirs_far["seconds_per_scan"] / (far_s / scans)
+    ratio("OctoMap (no limit) per scan / process --octomap-out --range-3d 0 per scan", value, "≥ 20", value >= 20)
+    for what in ("precision", "recall"):
+        value = ours_far[what] - theirs_far[what]
+        ratio(f"3D map {what} with no range limit, scanmap − OctoMap's default", value, "≥ −0.005",
+              value >= -0.005)
     return rows
 
 
@@ -95,7 +115,7 @@ def memory(ratio, run_measured, logs, big, target):
 
 
 def print_rows(rows):
-    print("\n3D map (the 30-scan log, poses from TF, 0.2 m voxels, 40 m rays):\n")
+    print("\n3D map (the 30-scan log, poses from TF, 0.2 m voxels, 40 m rays unless said):\n")
     print("| command | s | ms / scan | occupied voxels | precision | recall | free inside solids |")
     print("|---|---:|---:|---:|---:|---:|---:|")
     for r in rows:

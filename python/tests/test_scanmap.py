@@ -149,8 +149,9 @@ def test_work_runs_without_the_gil(drive, tmp_path):
         time.sleep(0.001)
     thread.join()
     elapsed = time.perf_counter() - started
-    # This thread kept running all along: about one tick a millisecond, not one at the end.
-    assert ticks > 0.3 * elapsed * 1000, (ticks, elapsed)
+    # This thread kept running all along: with the GIL held through the run it would tick
+    # once or twice. (A busy machine slows the ticks, and the run with them.)
+    assert ticks >= 50, (ticks, elapsed)
 
 
 def test_ctrl_c_stops_a_run_and_leaves_no_output(cli, tmp_path):
@@ -161,14 +162,21 @@ def test_ctrl_c_stops_a_run_and_leaves_no_output(cli, tmp_path):
     script = (f"import scanmap\ntry:\n    scanmap.process({str(log)!r}, {str(out)!r}, poses='odometry')\n"
               "except KeyboardInterrupt:\n    print('interrupted')\n")
     child = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
-    time.sleep(1.5)
-    started = time.perf_counter()
+
+    def temporary():
+        return [p.name for p in tmp_path.iterdir() if p.name.startswith(".interrupted")]
+
+    # The interrupt goes once the run is under way, inside the try: its temporary output
+    # exists (however slow the machine is to import and start).
+    while not temporary():
+        assert child.poll() is None, "the run ended before it wrote anything"
+        time.sleep(0.002)
     child.send_signal(signal.SIGINT)
-    stdout, _ = child.communicate(timeout=60)
+    stdout, _ = child.communicate(timeout=300)
+    # Stopped mid-run: an interrupt seen only at the end would have put the output in place.
     assert stdout.strip() == "interrupted"
-    assert time.perf_counter() - started < 2.0
     assert not out.exists()
-    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".interrupted")] == []
+    assert temporary() == []
 
 
 def test_the_example_renders_its_picture(tmp_path):

@@ -66,13 +66,6 @@ fn jobs(args: &ProcessArgs, out_dir: &std::path::Path) -> Result<Vec<Job>> {
             );
         }
         let output = out_dir.join(name);
-        let same = |a: &std::path::Path, b: &std::path::Path| matches!((a.canonicalize(), b.canonicalize()), (Ok(a), Ok(b)) if a == b);
-        if same(input, &output) {
-            bail!(
-                "{}: --out-dir is the input's own folder; the output would replace it",
-                input.display()
-            );
-        }
         let stem = std::path::Path::new(name).file_stem().unwrap_or(name);
         jobs.push(Job {
             input: input.clone(),
@@ -99,6 +92,20 @@ fn jobs(args: &ProcessArgs, out_dir: &std::path::Path) -> Result<Vec<Job>> {
             std::fs::create_dir_all(dir)
                 .with_context(|| format!("cannot create {flag} {}", dir.display()))?;
         }
+    }
+    for job in &jobs {
+        let outputs = [
+            &job.png_dir,
+            &job.trajectory_out,
+            &job.pose_graph_out,
+            &job.octomap_out,
+        ];
+        let others = outputs.into_iter().chain([&job.map_out]).flatten();
+        crate::source::reads(&job.input).refuse_all(
+            std::iter::once(&job.output)
+                .chain(others)
+                .map(PathBuf::as_path),
+        )?;
     }
     Ok(jobs)
 }

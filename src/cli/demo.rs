@@ -93,6 +93,7 @@ pub(super) fn run_demo(args: DemoArgs) -> Result<ExitCode> {
         png_dir: Some(pictures.clone()),
         map_3d: true,
         voxel_3d: None,
+        range_3d: None,
         octomap_out: Some(octomap.clone()),
         map_out: Some(map_cloud.clone()),
         strict: false,

@@ -35,11 +35,15 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Convert a KITTI odometry sequence, or a folder of PCD or PLY scans, into a ROS 2 MCAP log.
+    /// Convert a dataset into a ROS 2 MCAP log: a KITTI odometry sequence, a KITTI raw drive, or
+    /// a folder of PCD or PLY scans.
     Convert(ConvertArgs),
-    /// Summarise an MCAP log: profile, time range, channels, compression.
+    /// Summarise a log (MCAP, ROS 1 .bag, ROS 2 bag): profile, time range, channels,
+    /// compression.
     Info(InfoArgs),
-    /// Map a ROS 2 log: registered clouds, occupancy grids, windows, a map, a trajectory.
+    /// Map a log (ROS 2 or ROS 1 MCAP, ROS 1 .bag, ROS 2 bag): registered clouds, occupancy
+    /// grids, windows, a map, a trajectory, a 3D map; poses from TF or scan matching, with
+    /// loop closure.
     Process(ProcessArgs),
     /// Generate a synthetic KITTI sequence with ground truth.
     Synth(SynthArgs),
@@ -148,7 +152,8 @@ struct ConvertArgs {
 
 #[derive(Debug, Args)]
 struct InfoArgs {
-    /// The MCAP log.
+    /// The log: an MCAP file (ROS 2 or ROS 1), a ROS 1 bag (.bag), or a ROS 2 bag (its folder, its
+    /// metadata.yaml or one .db3).
     file: PathBuf,
     /// Print as JSON.
     #[arg(long)]
@@ -239,11 +244,22 @@ struct SynthArgs {
     out: OutputFlags,
 }
 
+/// `scanmap process`: one log, or a batch with `--out-dir`.
+fn run_process(args: process::ProcessArgs) -> Result<ExitCode> {
+    process::bound_allocator();
+    if args.out_dir.is_some() {
+        return batch::run(&args);
+    }
+    let summary = process::process_log(&args, &args.job()?, true, "")?;
+    process::print_process_summary(&summary, &args.out)?;
+    Ok(ExitCode::SUCCESS)
+}
+
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> Result<ExitCode> {
     match cli.command {
         Command::Convert(args) => run_convert(args),
-        Command::Process(args) => process::run_process(args),
+        Command::Process(args) => run_process(args),
         Command::Info(args) => run_info(args),
         Command::Synth(args) => run_synth(args),
         Command::View(args) => view::run_view(args),
@@ -284,6 +300,12 @@ fn parse_start_time(text: &str) -> Result<u64> {
 }
 
 fn convert_sequence(args: &ConvertArgs) -> Result<ConvertSummary> {
+    // The output may go in the dataset's folder, but replace none of its files.
+    let mut reads = crate::output::Reads::files_under(&args.sequence, 2);
+    reads
+        .files
+        .extend(args.poses.iter().chain(&args.times).cloned());
+    reads.refuse(&args.output)?;
     let format = args.format.unwrap_or_else(|| {
         if kitti_raw::is_raw_drive(&args.sequence) {
             DatasetFormat::KittiRaw
@@ -387,10 +409,10 @@ fn run_convert(args: ConvertArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// Runs `convert`, `process` (of one log), `info` or `synth` as the command line `argv` (without the
-/// program name) says, and returns the summary `--json` would print, instead of printing it.
-/// Warnings go to stderr as on the command line. For callers in this process: the Python
-/// package runs the very commands, parameters and defaults of the command line.
+/// Runs `convert`, `process` (of one log), `info` or `synth` as the command line `argv` (without
+/// the program name) says, and returns the summary `--json` would print, instead of printing it.
+/// Warnings go to stderr as on the command line. For callers in this process: the Python package
+/// runs the very commands, parameters and defaults of the command line.
 pub fn summary(argv: &[String]) -> Result<serde_json::Value> {
     let words = std::iter::once("scanmap".to_string()).chain(argv.iter().cloned());
     let cli = Cli::try_parse_from(words)?;

@@ -2,14 +2,11 @@
 //! it prints.
 
 use std::path::PathBuf;
-use std::process::ExitCode;
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
 
-use super::{
-    LogFlags, MAX_WINDOW, OutputFlags, PROCESS_ZSTD_LEVEL, batch, progress_bar, view, warnings,
-};
+use super::{LogFlags, MAX_WINDOW, OutputFlags, PROCESS_ZSTD_LEVEL, progress_bar, view, warnings};
 use crate::loops::LoopParams;
 use crate::map3d::Map3dParams;
 use crate::odometry::OdometryParams;
@@ -25,7 +22,9 @@ const MAX_VOXEL_3D: f64 = 10.0;
 
 #[derive(Debug, Args)]
 pub(super) struct ProcessArgs {
-    /// The ROS 2 MCAP logs to read (PointCloud2 + TF): one with -o, any number with --out-dir.
+    /// The logs to read, with sensor_msgs/PointCloud2 (and TF, or poses by scan matching): an
+    /// MCAP file (ROS 2 or ROS 1), a ROS 1 bag (.bag), or a ROS 2 bag (its folder, its
+    /// metadata.yaml or one .db3). One with -o, any number with --out-dir.
     #[arg(required = true, num_args = 1..)]
     pub(super) input: Vec<PathBuf>,
     /// The MCAP log to write: every input message plus the /scanmap/ topics.
@@ -109,6 +108,10 @@ pub(super) struct ProcessArgs {
     /// The 3D map's voxel edge in metres (implies --map-3d).
     #[arg(long, value_name = "M")]
     pub(super) voxel_3d: Option<f64>,
+    /// The 3D map's ray length in metres: returns farther away clear the voxels up to it and
+    /// mark none occupied; 0 for no limit (implies --map-3d) [default: 40].
+    #[arg(long, value_name = "M")]
+    pub(super) range_3d: Option<f64>,
     /// Write the final 3D map to this file as an OctoMap binary tree (.bt), as octovis,
     /// octomap_server and pyoctomap read it (implies --map-3d; with --out-dir, a folder: one
     /// file per log, named after it, .bt).
@@ -168,17 +171,30 @@ impl ProcessArgs {
                 self.min_range
             );
         }
-        let map3d = match self.voxel_3d {
-            Some(v) if !(v.is_finite() && (MIN_VOXEL_3D..=MAX_VOXEL_3D).contains(&v)) => bail!(
-                "--voxel-3d must be between {MIN_VOXEL_3D} and {MAX_VOXEL_3D} metres, not {v}"
-            ),
-            Some(voxel) => Some(Map3dParams {
-                voxel,
-                ..Map3dParams::default()
-            }),
-            // --octomap-out implies the map: ProcessParams::map3d_params.
-            None => self.map_3d.then(Map3dParams::default),
-        };
+        if let Some(v) = self.voxel_3d
+            && !(v.is_finite() && (MIN_VOXEL_3D..=MAX_VOXEL_3D).contains(&v))
+        {
+            bail!("--voxel-3d must be between {MIN_VOXEL_3D} and {MAX_VOXEL_3D} metres, not {v}");
+        }
+        if let Some(r) = self.range_3d
+            && !(r.is_finite() && r >= 0.0)
+        {
+            bail!("--range-3d must be a length in metres, or 0 for no limit, not {r}");
+        }
+        let defaults = Map3dParams::default();
+        let map3d =
+            (self.map_3d || self.voxel_3d.is_some() || self.range_3d.is_some()).then(|| {
+                Map3dParams {
+                    voxel: self.voxel_3d.unwrap_or(defaults.voxel),
+                    max_range: match self.range_3d {
+                        Some(0.0) => f64::INFINITY,
+                        Some(r) => r,
+                        None => defaults.max_range,
+                    },
+                    ..defaults
+                }
+            });
+        // --octomap-out implies the map: ProcessParams::map3d_params.
         Ok(ProcessParams {
             cloud_topic: self.cloud_topic.clone(),
             world_frame: self.world_frame.clone(),
@@ -342,16 +358,6 @@ pub(super) fn print_process_summary(summary: &ProcessSummary, out: &OutputFlags)
         }
     }
     Ok(())
-}
-
-pub(super) fn run_process(args: ProcessArgs) -> Result<ExitCode> {
-    bound_allocator();
-    if args.out_dir.is_some() {
-        return batch::run(&args);
-    }
-    let summary = process_log(&args, &args.job()?, true, "")?;
-    print_process_summary(&summary, &args.out)?;
-    Ok(ExitCode::SUCCESS)
 }
 
 /// glibc's malloc raises its mmap threshold as large blocks are freed, and then keeps such

@@ -16,7 +16,8 @@ const NO_RERUN: &str = "this scanmap was built without Rerun; build it with the 
 
 #[derive(Debug, Args)]
 pub(super) struct ViewArgs {
-    /// A converted or processed MCAP log.
+    /// The log, converted or processed: an MCAP file (ROS 2 or ROS 1), a ROS 1 bag (.bag), or a ROS
+    /// 2 bag (its folder, its metadata.yaml or one .db3).
     file: PathBuf,
     /// Write the recording to this .rrd file (open it with `rerun FILE.rrd`).
     #[arg(long, conflicts_with_all = ["spawn", "connect"])]

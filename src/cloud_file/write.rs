@@ -69,8 +69,8 @@ impl CloudWriter {
     pub fn create(destination: &Path) -> Result<CloudWriter> {
         let format = CloudFormat::of(destination)?;
         let file = AtomicFile::create(destination)?;
-        let parent = crate::output::existing_parent(destination)?;
-        let body = tempfile::tempfile_in(&parent).map_err(|e| Error::io(&parent, e))?;
+        let scratch = file.scratch_folder();
+        let body = tempfile::tempfile_in(&scratch).map_err(|e| Error::io(&scratch, e))?;
         Ok(CloudWriter {
             format,
             file,

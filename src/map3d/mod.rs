@@ -33,8 +33,8 @@ type Cells = Box<[f32; cast::BRICK_VOXELS]>;
 pub struct Map3dParams {
     /// Voxel edge in m. Default 0.2.
     pub voxel: f64,
-    /// Rays are traced at most this far (in 3D), in m; farther returns clear up to it.
-    /// Default 40.
+    /// Rays are traced at most this far (in 3D), in m; farther returns clear up to it and
+    /// mark nothing occupied. `f64::INFINITY` for no limit. Default 40.
     pub max_range: f64,
     /// The sensor model and clamping. Default OctoMap's: hit 0.7, miss 0.4, clamped to
     /// 0.1192–0.971.

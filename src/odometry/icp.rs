@@ -95,6 +95,8 @@ pub fn align(
     limits: &IcpLimits,
 ) -> Fit {
     let mut pose = *initial;
+    // The pose two steps back.
+    let mut before = [*initial; 2];
     let mut last = Sums::zero();
     let mut iterations = 0;
     let mut converged = false;
@@ -110,6 +112,12 @@ pub fn align(
             converged = true;
             break;
         }
+        // Going back and forth between two sets of pairs, each step undoing the last: more
+        // steps would only alternate between the same two poses.
+        if iterations > 2 && apart(&before[0], &pose) < limits.convergence {
+            break;
+        }
+        before = [before[1], pose];
     }
     let rms = if last.matched > 0 {
         (last.squares / last.matched as f64).sqrt()
@@ -131,6 +139,12 @@ pub fn align(
         converged,
         covariance,
     }
+}
+
+/// How far apart two poses are, as the norm of the twist from one to the other.
+fn apart(a: &Isometry, b: &Isometry) -> f64 {
+    let d = a.inverse() * b;
+    (d.translation.vector.norm_squared() + d.rotation.scaled_axis().norm_squared()).sqrt()
 }
 
 /// The weighted normal equations of one step at `pose`.

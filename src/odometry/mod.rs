@@ -260,6 +260,20 @@ impl Odometry {
         &self.params
     }
 
+    /// The motion from the scan before the last to the last, and the seconds it took: what
+    /// the next scan's prediction is scaled from.
+    pub fn last_motion(&self) -> Option<(Isometry, f64)> {
+        self.motion
+    }
+
+    /// Before the first scan: the motion (over `dt` seconds) the second scan's prediction is
+    /// scaled from, instead of none.
+    pub fn seed_motion(&mut self, motion: Isometry, dt: f64) {
+        if self.last.is_none() && dt > 0.0 {
+            self.motion = Some((motion, dt));
+        }
+    }
+
     /// Poses one scan of sensor-frame `points` taken at `stamp_ns`, and adds it to the map.
     ///
     /// `times`, if not empty, holds each point's capture time in seconds after the stamp: the
@@ -529,7 +543,7 @@ impl Odometry {
                 iterations: fit.iterations,
             });
         }
-        let usual = median(&self.recent_rms)?;
+        let usual = motion::median(&self.recent_rms)?;
         (fit.rms > p.max_residual_ratio * usual && fit.rms > 0.05).then_some(BadFit::Residual {
             rms: fit.rms,
             usual,
@@ -585,13 +599,4 @@ impl Odometry {
             .map(|q| (pose * nalgebra::Point3::from(*q)).coords);
         self.map.add(world);
     }
-}
-
-fn median(values: &VecDeque<f64>) -> Option<f64> {
-    if values.is_empty() {
-        return None;
-    }
-    let mut sorted: Vec<f64> = values.iter().copied().collect();
-    sorted.sort_by(f64::total_cmp);
-    Some(sorted[sorted.len() / 2])
 }

@@ -94,6 +94,16 @@ impl AdaptiveThreshold {
     }
 }
 
+/// The median of `values`, if any (the upper one of an even count).
+pub fn median(values: &std::collections::VecDeque<f64>) -> Option<f64> {
+    if values.is_empty() {
+        return None;
+    }
+    let mut sorted: Vec<f64> = values.iter().copied().collect();
+    sorted.sort_by(f64::total_cmp);
+    Some(sorted[sorted.len() / 2])
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

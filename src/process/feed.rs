@@ -5,7 +5,7 @@
 use std::sync::{Condvar, Mutex, MutexGuard, PoisonError};
 
 use super::odometry_poses::Matched;
-use super::poses::PoseMode;
+use super::pose_mode::PoseMode;
 use crate::math::Isometry;
 
 /// A cloud as the first pass posed it.

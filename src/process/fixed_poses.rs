@@ -7,7 +7,7 @@ use std::sync::Arc;
 
 use super::feed::{Feed, FirstPose, Frames};
 use super::odometry_poses::Matched;
-use super::poses::PoseMode;
+use super::pose_mode::PoseMode;
 use super::prepare::Pending;
 use crate::math::Isometry;
 use crate::odometry::deskew;

@@ -23,6 +23,7 @@ mod passes;
 mod passthrough;
 mod pictures;
 mod pipeline;
+mod pose_mode;
 mod poses;
 mod prepare;
 mod tf_poses;
@@ -33,7 +34,7 @@ use std::time::Instant;
 
 pub use crate::grid::mapper::{MapperParams, Method, Observation, ScanGrids};
 pub use odometry_poses::{MAP_FRAME, ODOMETRY_FRAME};
-pub use poses::PoseMode;
+pub use pose_mode::PoseMode;
 pub use tf_poses::{MAX_TF_WAIT_NS, MAX_WAITING};
 
 use crate::error::Result;
@@ -111,6 +112,33 @@ impl ProcessParams {
     pub fn map3d_params(&self) -> Option<Map3dParams> {
         self.map3d
             .or_else(|| self.octomap_out.as_ref().map(|_| Map3dParams::default()))
+    }
+}
+
+impl ProcessParams {
+    /// Every place a run with these parameters writes: `output`, then the other files and
+    /// the picture folder asked for.
+    pub fn outputs<'p>(&'p self, output: &'p Path) -> impl Iterator<Item = &'p Path> {
+        let others = [
+            &self.trajectory_out,
+            &self.octomap_out,
+            &self.map_out,
+            &self.pose_graph_out,
+            &self.png_dir,
+        ];
+        std::iter::once(output).chain(others.into_iter().flatten().map(PathBuf::as_path))
+    }
+
+    /// These parameters for a pass that only poses: the same poses, no file outputs.
+    fn posing_only(&self) -> ProcessParams {
+        ProcessParams {
+            pose_graph_out: None,
+            png_dir: None,
+            octomap_out: None,
+            map_out: None,
+            trajectory_out: None,
+            ..self.clone()
+        }
     }
 }
 
@@ -283,6 +311,7 @@ pub fn process_observed<'a>(
     observer: Option<&'a mut dyn Observer>,
 ) -> Result<ProcessSummary> {
     let started = Instant::now();
+    crate::source::reads(input).refuse_all(params.outputs(output))?;
     let reader = Source::open(input, params.strict)?;
     let topic = input::choose_cloud_topic(reader.summary(), params.cloud_topic.as_deref(), input)?;
     passes::run(&reader, output, params, topic, observer, events, started)

@@ -16,9 +16,17 @@ pub const ODOMETRY_FRAME: &str = "odom";
 /// coincides with [`ODOMETRY_FRAME`] at the first scan.
 pub const MAP_FRAME: &str = "map";
 
+/// Scans of the start that a trial run of odometry registers before the real one begins:
+/// the motion it settles on is what the real run's second scan is predicted from. From no motion at all,
+/// the first fits fall short, and where the scene leaves the drive's direction loosely held
+/// (a street of look-alike blocks) the prediction keeps the shortfall for many scans.
+pub(super) const LOOKAHEAD: usize = 3;
+
 /// Poses from odometry.
 pub(super) struct OdometryPoses {
     odometry: Odometry,
+    /// Whether the trial run over the start ran.
+    looked_ahead: bool,
     /// Threads of the matching's own: on the shared pool, its work would queue behind the
     /// scans being registered and ray cast there, and each scan's pose is what every later
     /// scan waits for.
@@ -70,6 +78,7 @@ impl OdometryPoses {
         let odom_frame = (closing && world != ODOMETRY_FRAME).then(|| ODOMETRY_FRAME.to_string());
         OdometryPoses {
             odometry: Odometry::new(params),
+            looked_ahead: false,
             pool: rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
                 .thread_name(|i| format!("odometry-{i}"))
@@ -90,6 +99,45 @@ impl OdometryPoses {
     /// Whether scans are deskewed where they carry per-point times.
     pub fn deskews(&self) -> bool {
         self.odometry.params().deskew
+    }
+
+    /// How many clouds should wait before the first is posed, for the trial run at the start
+    /// ([`LOOKAHEAD`] after the first); 0 once it ran, or with TF's motion as the guess.
+    pub fn lookahead(&self) -> usize {
+        if self.looked_ahead || self.tf.is_some() {
+            0
+        } else {
+            LOOKAHEAD
+        }
+    }
+
+    /// The trial run over the first clouds, waiting in order: registered on copies of their
+    /// points, by an odometry of its own, thrown away but for its last motion. Scans deskewed
+    /// by their point times get none: the first of them is deskewed again once the second is
+    /// matched, and from a seeded motion that went wrong on a drive turning 6° a sweep (a known
+    /// limit, docs/odometry.md).
+    pub fn look_ahead<'c>(&mut self, clouds: impl Iterator<Item = &'c Pending> + Clone) {
+        self.looked_ahead = true;
+        if self.deskews() && clouds.clone().any(|c| !c.times.is_empty()) {
+            return;
+        }
+        let started = Instant::now();
+        let mut trial = Odometry::new(self.odometry.params().clone());
+        let (mut points, mut times) = (Vec::new(), Vec::new());
+        for cloud in clouds.take(LOOKAHEAD + 1) {
+            points.clone_from(&cloud.points);
+            times.clone_from(&cloud.times);
+            let stamp_ns = cloud.stamp.to_nanos();
+            let start = Isometry::identity();
+            // A cloud odometry skips is skipped here as well; the next one goes on.
+            let _ = self
+                .pool
+                .install(|| trial.register(&mut points, &times, stamp_ns, &start, None));
+        }
+        if let Some((motion, dt)) = trial.last_motion() {
+            self.odometry.seed_motion(motion, dt);
+        }
+        self.seconds += started.elapsed().as_secs_f64();
     }
 
     /// Poses `cloud` (its points in the sensor frame): the scan matched to the map so far.

@@ -1,12 +1,15 @@
 //! One pass over the log, or two. Poses from TF, or from odometry without loop closure, are
-//! final as they come: one pass writes everything. With loop closure, the first pass only poses
-//! every cloud and keeps the poses. Beside it, a writer reads the log on its own and writes
-//! every output from those poses as they come, on the cores the first pass leaves idle and at
-//! the lowest priority, so that it never slows the first: a drive that never comes back is
-//! done when the writer is. Once a loop closes, the writer is abandoned (its files are never
-//! put in place); after the first pass the pose graph is solved, and a second pass reads the
-//! log again and writes everything from the corrected poses. When a viewer watches, which
-//! must see the final poses only, no writer runs beside the first pass.
+//! final as they come: one pass writes everything. With loop closure asked for, the first pass
+//! writes everything too until its first scan shows where the poses come from: from TF (in
+//! `auto`) it goes on and is the only pass. From scan matching it only poses every cloud from
+//! then on and keeps the poses; beside it, a writer reads the log on its own and writes every
+//! output from those poses as they come, at a lower priority, so that it takes mostly what the
+//! first pass leaves idle: a drive that never comes back is done when the writer is. Once a loop
+//! closes, the writer is abandoned (its files are never put in place); after the first pass the
+//! pose graph is solved, and a second pass reads the log again and writes everything from the
+//! corrected poses. When a viewer watches, which must see the final poses only, or an output is
+//! written directly (a device, a FIFO), the first pass only poses, into scratch files, and no
+//! writer runs beside it.
 
 use std::collections::HashMap;
 use std::io::Write;
@@ -21,7 +24,7 @@ use super::{Event, Observer, PoseMode, ProcessParams, ProcessSummary};
 use crate::error::{Error, Result};
 use crate::loops::{self, LoopSummary};
 use crate::math::Isometry;
-use crate::output::AtomicFile;
+use crate::output::{AtomicFile, is_special};
 use crate::source::Source;
 
 /// Processes `reader` into `output` in one pass or two.
@@ -52,8 +55,21 @@ pub(super) fn run<'a>(
         return Ok(finished.summary.expect("a single pass writes"));
     }
     // A viewer must see the final poses only: it watches the second pass, and nothing
-    // writes beside the first.
-    let feed = observer.is_none().then(|| Arc::new(Feed::default()));
+    // writes beside the first. Nor where an output is written directly (a device, a FIFO):
+    // what an abandoned writer wrote there could not be taken back.
+    let feed =
+        (observer.is_none() && !writes_directly(output, params)).then(|| Arc::new(Feed::default()));
+    // A first pass that only poses writes nothing where the outputs go.
+    let scratch;
+    let (first_output, first_params) = match &feed {
+        Some(_) => (output, params),
+        None => {
+            let folder = tempfile::tempdir().map_err(|e| Error::io(std::env::temp_dir(), e))?;
+            let log = folder.path().join("first-pass.mcap");
+            scratch = (folder, log, params.posing_only());
+            (scratch.1.as_path(), &scratch.2)
+        }
+    };
     let pass = Pass::First { feed: feed.clone() };
     let (finished, beside) = std::thread::scope(|scope| {
         let beside = feed.as_ref().map(|feed| {
@@ -67,12 +83,25 @@ pub(super) fn run<'a>(
             })
         });
         let failed = || feed.as_ref().is_some_and(|f| f.failed());
-        let first = Run::start(reader, output, params, topic.clone(), None, events, pass)
-            .and_then(|run| read(reader, run, output, started, events, &failed));
-        // The writer stops, or goes on to the end with every pose told.
+        let first = Run::start(
+            reader,
+            first_output,
+            first_params,
+            topic.clone(),
+            None,
+            events,
+            pass,
+        )
+        .and_then(|run| read(reader, run, first_output, started, events, &failed));
+        // The writer stops (the first pass wrote everything, or failed), or goes on to the end
+        // with every pose told.
         if let Some(feed) = &feed {
             match &first {
-                Ok(Finished { first: Some(f), .. }) => feed.done(frames_of(f), f.odometry_counts),
+                Ok(Finished {
+                    summary: None,
+                    first: Some(f),
+                    ..
+                }) => feed.done(frames_of(f), f.odometry_counts),
                 _ => feed.abandon(),
             }
         }
@@ -85,10 +114,10 @@ pub(super) fn run<'a>(
         beside => beside,
     };
     let Finished {
+        summary: inline,
         first,
         loops,
         warnings,
-        ..
     } = finished?;
     let first = first.expect("a first pass keeps its poses");
     let (corrected, loop_summary, graph) = match loops {
@@ -104,14 +133,14 @@ pub(super) fn run<'a>(
     let beside = match beside {
         // Finished before the pass closed a loop: the outputs are final, unless the pose
         // graph corrected them after all.
-        Some(Ok(summary)) if corrected.is_none() => Some(summary),
+        Some(Ok(Some(mut summary))) if corrected.is_none() => {
+            summary.warnings = merged(warnings.clone(), summary.warnings);
+            Some(summary)
+        }
         _ => None,
     };
-    let mut summary = match beside {
-        Some(mut summary) => {
-            summary.warnings = merged(warnings, summary.warnings);
-            summary
-        }
+    let mut summary = match inline.or(beside) {
+        Some(summary) => summary,
         None => {
             let map_from_odom = corrected.as_ref().map(|c| c.map_from_odom.as_slice());
             let fixed = FixedPoses::new(first, map_from_odom);
@@ -153,9 +182,16 @@ pub(super) fn run<'a>(
     Ok(summary)
 }
 
+/// Whether any output of the run is written directly, not renamed into place.
+fn writes_directly(output: &Path, params: &ProcessParams) -> bool {
+    let files = [&params.trajectory_out, &params.octomap_out, &params.map_out];
+    is_special(output) || files.into_iter().flatten().any(|p| is_special(p))
+}
+
 /// The writer beside the first pass: every output, from odometry's poses as the first pass
-/// finds them, at the lowest priority so that it takes only the time the first pass leaves
-/// idle. The first pass abandons it when a loop closes.
+/// finds them, at a lower priority so that it takes mostly the time the first pass leaves
+/// idle. It starts once the first pass hands over (`None` if it never does: the first pass
+/// wrote everything itself); the first pass abandons it when a loop closes.
 fn write_beside(
     input: &Path,
     output: &Path,
@@ -163,8 +199,11 @@ fn write_beside(
     topic: String,
     feed: &Arc<Feed>,
     started: Instant,
-) -> Result<ProcessSummary> {
-    lowest_priority();
+) -> Result<Option<ProcessSummary>> {
+    if feed.wait_frames().is_none() {
+        return Ok(None);
+    }
+    lower_priority();
     let threads = std::thread::available_parallelism().map_or(2, |n| n.get());
     // Its own pool, of threads as low in priority as this one, for the scans and chunks it
     // prepares; this thread is one of them.
@@ -187,21 +226,30 @@ fn write_beside(
         let finished = read(reader, run, output, started, &mut quiet, &|| {
             feed.abandoned()
         })?;
-        Ok(finished.summary.expect("a writing pass writes"))
+        Ok(Some(finished.summary.expect("a writing pass writes")))
     })
 }
 
-/// Puts this thread, and the threads it starts, below every other: it runs only on a core
-/// that would be idle otherwise, and gives way at once to a thread of the first pass.
-fn lowest_priority() {
+/// Puts this thread, and the threads it starts, at nice [`WRITER_NICE`]: beside the first
+/// pass, whose poses it waits for, it gives way to it; beside another program's background
+/// work (nice 19) it takes most of a core. (`SCHED_IDLE`, below every nice level, starved it
+/// beside any other program.)
+fn lower_priority() {
     #[cfg(target_os = "linux")]
-    // SAFETY: sched_setscheduler on this thread's own id changes only its scheduling, and the
-    // parameter is a valid sched_param.
+    // SAFETY: setpriority on this thread's own id changes only its nice value; raising it
+    // needs no privilege.
     unsafe {
-        let param = libc::sched_param { sched_priority: 0 };
-        libc::sched_setscheduler(libc::gettid(), libc::SCHED_IDLE, &param);
+        libc::setpriority(
+            libc::PRIO_PROCESS,
+            libc::gettid() as libc::id_t,
+            WRITER_NICE,
+        );
     }
 }
+
+/// The nice value of the writer beside the first pass: a weight a third of the first pass's
+/// (nice 0), twenty times a nice-19 program's.
+const WRITER_NICE: i32 = 5;
 
 /// The frames a first pass posed in.
 fn frames_of(first: &FirstPass) -> Frames {

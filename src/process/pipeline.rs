@@ -54,8 +54,11 @@ struct InFlight {
 pub(super) enum Pass {
     /// The only one: poses from TF, or odometry without loop closure.
     Only,
-    /// The first of two: every pose is kept for a second pass, and told to `feed`, the
-    /// writer beside this pass, until a loop closes.
+    /// The first of two: every pose is kept for a second pass. With `feed`, the pass writes
+    /// the outputs itself until its first scan shows where poses come from: when no loop can
+    /// close (TF), it goes on writing and is the only pass; when scan matching closes loops,
+    /// it only poses from then on, and tells every pose to `feed`, the writer beside it,
+    /// until a loop closes. Without `feed` (a viewer watches the second pass), it only poses.
     First { feed: Option<Arc<Feed>> },
     /// The second: the first pass's poses, corrected, and the lines of the closures to draw.
     Second(Box<FixedPoses>, Vec<[[f64; 3]; 2]>),
@@ -173,7 +176,10 @@ impl<'p> Run<'p> {
             cloud_topic,
             passthrough,
             out,
-            writing: !matches!(pass, Pass::First { .. }),
+            writing: match &pass {
+                Pass::First { feed } => feed.is_some(),
+                Pass::Only | Pass::Second(..) => true,
+            },
             feed: match &pass {
                 Pass::First { feed } => feed.clone(),
                 _ => None,
@@ -332,10 +338,14 @@ impl<'p> Run<'p> {
             {
                 return Ok(());
             }
-            let cloud = self.pending.pop_front().expect("front exists");
-            if let Some(decided) = self.poses.decide(&cloud.frame, cloud.stamp.to_nanos()) {
+            let (frame, stamp_ns) = (front.frame.clone(), front.stamp.to_nanos());
+            if let Some(decided) = self.poses.decide(&frame, stamp_ns) {
                 events(Event::Note(&decided));
             }
+            if self.poses.waits_to_look_ahead(&self.pending, at_end) {
+                return Ok(());
+            }
+            let cloud = self.pending.pop_front().expect("front exists");
             self.map_cloud(cloud, events)?;
         }
         Ok(())
@@ -375,7 +385,16 @@ impl<'p> Run<'p> {
         let first_scan = self.counts.scans + self.in_flight.len() == 0;
         if let Some(first) = self.first.as_mut().filter(|_| first_scan) {
             first.fixed_below = self.poses.fixed_below(&cloud.frame);
-            if let Some(feed) = &self.feed {
+            if !self.poses.closes_loops() {
+                // Poses are final as they come: this pass writes everything, and the writer
+                // beside it never starts.
+                if let Some(feed) = self.feed.take() {
+                    feed.abandon();
+                }
+            } else if let Some(feed) = &self.feed {
+                // A loop may close: the writer beside this pass maps from its poses, and this
+                // pass only poses.
+                self.writing = false;
                 feed.frames(Frames {
                     world: self.poses.world_name().to_string(),
                     odom_frame: self.poses.odom_frame().map(str::to_string),

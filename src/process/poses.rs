@@ -2,8 +2,11 @@
 //! by scan matching; `auto` picks TF or scan matching at the first cloud. A source says when a
 //! waiting cloud can be posed, poses it, and decides the world frame at the first cloud.
 
+use std::collections::VecDeque;
+
 use super::fixed_poses::FixedPoses;
 use super::odometry_poses::{Matched, OdometryPoses};
+pub(super) use super::pose_mode::PoseMode;
 use super::prepare::Pending;
 use super::tf_poses::{TfPoses, Waiting};
 use crate::loops::{LoopCloser, LoopParams};
@@ -11,22 +14,6 @@ use crate::math::Isometry;
 use crate::mcap_io::InputMessage;
 use crate::odometry::OdometryParams;
 use crate::tf::TfParams;
-
-/// Where poses come from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, serde::Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum PoseMode {
-    /// TF when it connects the clouds' frame to a world frame at the first cloud, else
-    /// odometry.
-    #[default]
-    Auto,
-    /// TF in the log.
-    Tf,
-    /// Scan matching alone; TF is not used for posing.
-    Odometry,
-    /// Scan matching, starting from TF's pose and guided by TF's motion between scans.
-    TfInit,
-}
 
 /// A cloud's pose, and with odometry what its Odometry message needs.
 pub(super) struct Posed {
@@ -113,6 +100,11 @@ impl PoseSource {
             PoseSource::Odometry(o) => o.loops.as_ref().is_some_and(LoopCloser::closed),
             _ => false,
         }
+    }
+
+    /// Whether a loop may close: scan matching with loop closure poses the clouds.
+    pub fn closes_loops(&self) -> bool {
+        matches!(self, PoseSource::Odometry(o) if o.loops.is_some())
     }
 
     /// The loop closer, once the run is over.
@@ -230,6 +222,24 @@ impl PoseSource {
                 })
             }
         }
+    }
+
+    /// Whether the first of the clouds `waiting` must wait for more behind it: for odometry's
+    /// trial run over the start ([`OdometryPoses::lookahead`]), which runs once they are there
+    /// (or the log ends).
+    pub fn waits_to_look_ahead(&mut self, waiting: &VecDeque<Pending>, at_end: bool) -> bool {
+        let PoseSource::Odometry(o) = self else {
+            return false;
+        };
+        let ahead = o.lookahead();
+        if ahead == 0 {
+            return false;
+        }
+        if !at_end && waiting.len() <= ahead {
+            return true;
+        }
+        o.look_ahead(waiting.iter());
+        false
     }
 
     /// Whether clouds' per-point times are wanted: for deskewing, when scan matching may pose

@@ -157,6 +157,15 @@ impl SceneLogger {
         let builder = RecordingStreamBuilder::new("scanmap");
         let (rec, file) = match sink {
             Sink::Save(path) => {
+                if crate::output::is_special(path) {
+                    return Err(Error::Output {
+                        path: path.clone(),
+                        message: "is a device, a FIFO or a socket: the Rerun SDK writes a \
+                                  recording to a file it can name, and cannot tell a failed \
+                                  write there; save to a regular file"
+                            .into(),
+                    });
+                }
                 let file = AtomicFile::create(path)?;
                 let rec = builder.save(file.path()).map_err(viewer_error)?;
                 (rec, Some(file))

@@ -77,6 +77,9 @@ pub fn view(
     warn: &mut dyn FnMut(&str),
 ) -> Result<ViewSummary> {
     let started = Instant::now();
+    if let Sink::Save(output) = sink {
+        crate::source::reads(input).refuse(output)?;
+    }
     let reader = Source::open(input, false)?;
     let cloud_topic =
         input::choose_cloud_topic(reader.summary(), params.cloud_topic.as_deref(), input)?;

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """The 3D map of a synthetic drive against its known geometry, and against OctoMap's own.
 
-usage: map3d_quality.py SEQ_DIR MAP.bt [--scans N] [--max-range 40] [--octomap]
+usage: map3d_quality.py SEQ_DIR MAP.bt [--scans N] [--max-range 40 (-1: no limit)] [--octomap]
 
 Reads the tree with pyoctomap's readBinary and scores its voxels against the scene
 (SEQ/truth/scene.json: the ground z = 0, boxes and cylinders standing on it):
@@ -116,7 +116,9 @@ def main():
         world = np.ascontiguousarray(world, dtype=np.float64)
         origin = poses[frame][:, 3].copy()
         scans.append((world, origin))
-        hits.append(world[np.linalg.norm(world - origin, axis=1) <= args.max_range])
+        # A negative range is no limit, as OctoMap's -1.
+        within = np.linalg.norm(world - origin, axis=1) <= args.max_range if args.max_range >= 0 else slice(None)
+        hits.append(world[within])
     hits = np.concatenate(hits)
     occupied, free = voxels_of(ours)
     out = {"resolution": res, "ours": score(scene, occupied, free, hits, res)}
