@@ -50,10 +50,16 @@ def build_baseline(rev):
     target = CACHE / "baseline" / "target"
     print(f"bench: building the baseline {rev} ({sha[:12]}) in {target}", file=sys.stderr)
     env = dict(os.environ, CARGO_TARGET_DIR=str(target))
+    binary = src / "scanmap"
+    if binary.exists():
+        return sha, binary
+    # Every baseline is the same package to cargo, and its dep-info names the last baseline's
+    # sources, unchanged: without this, cargo would call that binary fresh.
+    subprocess.run(["cargo", "clean", "--release", "--quiet", "-p", "scanmap"], cwd=src, env=env,
+                   check=True)
     subprocess.run(["cargo", "build", "--release", "--quiet"], cwd=src, env=env, check=True)
     built = target / "release" / "scanmap"
     # The shared target folder holds the last baseline built: each keeps its own copy.
-    binary = src / "scanmap"
     shutil.copy2(built, binary)
     return sha, binary
 
