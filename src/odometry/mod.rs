@@ -20,6 +20,7 @@ pub mod downsample;
 pub mod icp;
 pub mod local_map;
 pub mod motion;
+mod start;
 
 use std::collections::VecDeque;
 
@@ -227,6 +228,8 @@ pub struct Odometry {
     last: Option<(u64, Isometry)>,
     /// The motion from the scan before the last to the last, and the seconds it took.
     motion: Option<(Isometry, f64)>,
+    /// The motion was seeded, not measured: the second scan's prediction error is not counted.
+    seeded: bool,
     recent_rms: VecDeque<f64>,
     /// The first scan's points and times as they came, until the motion that deskews it is
     /// known (at the second scan).
@@ -248,6 +251,7 @@ impl Odometry {
             params,
             last: None,
             motion: None,
+            seeded: false,
             recent_rms: VecDeque::with_capacity(RECENT),
             first_raw: None,
             thinning: downsample::Thinning::default(),
@@ -258,20 +262,6 @@ impl Odometry {
     /// The parameters.
     pub fn params(&self) -> &OdometryParams {
         &self.params
-    }
-
-    /// The motion from the scan before the last to the last, and the seconds it took: what
-    /// the next scan's prediction is scaled from.
-    pub fn last_motion(&self) -> Option<(Isometry, f64)> {
-        self.motion
-    }
-
-    /// Before the first scan: the motion (over `dt` seconds) the second scan's prediction is
-    /// scaled from, instead of none.
-    pub fn seed_motion(&mut self, motion: Isometry, dt: f64) {
-        if self.last.is_none() && dt > 0.0 {
-            self.motion = Some((motion, dt));
-        }
     }
 
     /// Poses one scan of sensor-frame `points` taken at `stamp_ns`, and adds it to the map.
@@ -411,7 +401,7 @@ impl Odometry {
         let moved = last_pose.inverse() * pose;
         // Before the first motion is known the prediction is no motion at all, not the
         // model's: its error says nothing of the model's errors.
-        if self.motion.is_some() || guess.is_some() {
+        if (self.motion.is_some() && !std::mem::take(&mut self.seeded)) || guess.is_some() {
             self.threshold.update(&prediction, &pose, &moved);
         }
         if let Some((_, dt)) = predicted.filter(|(_, dt)| *dt > 0.0) {
