@@ -97,20 +97,10 @@ fn process_refuses_an_output_in_a_ros2_bag_folder_it_reads() {
 #[test]
 fn convert_refuses_an_output_that_is_one_of_its_dataset_files() {
     let (dir, seq, _) = log();
-    let scan = seq.join("velodyne/000000.bin");
-    refused(
-        &["convert", s(&seq), "-o", s(&scan)],
-        &scan,
-        "is the input",
-        &scan,
-    );
-    let times = seq.join("times.txt");
-    refused(
-        &["convert", s(&seq), "-o", s(&times)],
-        &times,
-        "is the input",
-        &times,
-    );
+    for file in [seq.join("velodyne/000000.bin"), seq.join("times.txt")] {
+        let args = ["convert", s(&seq), "-o", s(&file)];
+        refused(&args, &file, "is the input", &file);
+    }
     let poses = dir.path().join("poses.txt");
     std::fs::copy(seq.join("poses.txt"), &poses).unwrap();
     let args = ["convert", s(&seq), "--poses", s(&poses), "-o", s(&poses)];

@@ -48,11 +48,11 @@ def build_baseline(rev):
         if archive.wait() != 0:
             sys.exit(f"bench: git archive {sha} failed")
     target = CACHE / "baseline" / "target"
-    print(f"bench: building the baseline {rev} ({sha[:12]}) in {target}", file=sys.stderr)
-    env = dict(os.environ, CARGO_TARGET_DIR=str(target))
     binary = src / "scanmap"
     if binary.exists():
         return sha, binary
+    print(f"bench: building the baseline {rev} ({sha[:12]}) in {target}", file=sys.stderr)
+    env = dict(os.environ, CARGO_TARGET_DIR=str(target))
     # Every baseline is the same package to cargo, and its dep-info names the last baseline's
     # sources, unchanged: without this, cargo would call that binary fresh.
     subprocess.run(["cargo", "clean", "--release", "--quiet", "-p", "scanmap"], cwd=src, env=env,
