@@ -26,8 +26,8 @@ pub fn existing_parent(destination: &Path) -> Result<PathBuf> {
 ///
 /// A destination that is a symlink is its target: the file replaces the target, in the
 /// target's folder, and the link stays. A destination that is not a regular file (a device,
-/// a FIFO, a socket) cannot be replaced by one: it is written directly, in order, and
-/// [`AtomicFile::is_direct`] tells the callers whose writes cannot be taken back.
+/// a FIFO, a socket) cannot be replaced by one: it is written directly, in order
+/// ([`is_special`] tells callers whose writes could not be taken back there).
 #[derive(Debug)]
 pub struct AtomicFile {
     kind: Kind,
@@ -104,12 +104,6 @@ impl AtomicFile {
     /// Where the file will be once committed.
     pub fn destination(&self) -> &Path {
         &self.destination
-    }
-
-    /// Whether the destination is written directly (a device, a FIFO, a socket): what is
-    /// written there stays, committed or not.
-    pub fn is_direct(&self) -> bool {
-        matches!(self.kind, Kind::Direct { .. })
     }
 
     /// A folder for scratch files of this file's writer: beside the destination, or for a
